@@ -1,0 +1,79 @@
+"""Reference maps ``X(xi)`` and parameter meshes.
+
+The shell is meshed in its 2D parameter domain and mapped into R^3 by an
+analytic reference map (DOLFINx 0.5.2 cannot take Hessians on manifold
+meshes).  Maps take the parameter coordinates ``xi`` (a UFL 2-vector, usually
+``ufl.SpatialCoordinate(mesh)``) and return a UFL 3-vector; lengths are in the
+units of the scene.
+"""
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import ufl
+from mpi4py import MPI
+
+from . import compat
+
+MESH_SCRIPTS = Path(__file__).resolve().parent.parent / "meshes"
+
+
+def plane(xi):
+    """Flat sheet, Cartesian parametrisation: ``X = (xi^1, xi^2, 0)``."""
+    return ufl.as_vector((xi[0], xi[1], 0.0))
+
+
+def polar(xi):
+    """Flat sheet, polar parametrisation ``xi = (R, phi)``: ``X = (R cos phi, R sin phi, 0)``."""
+    return ufl.as_vector((xi[0] * ufl.cos(xi[1]), xi[0] * ufl.sin(xi[1]), 0.0))
+
+
+def cylinder(radius: float):
+    """Cylinder of ``radius`` about the e_2 axis, arc-length parametrised:
+    ``X = (R sin(xi^1/R), xi^2, R cos(xi^1/R))``; ``N`` points outward, ``B_11 = -1/R``."""
+    def X(xi):
+        t = xi[0] / radius
+        return ufl.as_vector((radius * ufl.sin(t), xi[1], radius * ufl.cos(t)))
+    return X
+
+
+def sphere(radius: float):
+    """Sphere of ``radius``, ``xi = (phi, theta)`` longitude and latitude in radians:
+    ``X = R (cos theta cos phi, cos theta sin phi, sin theta)``; ``N`` points outward."""
+    def X(xi):
+        phi, theta = xi[0], xi[1]
+        return radius * ufl.as_vector((ufl.cos(theta) * ufl.cos(phi),
+                                       ufl.cos(theta) * ufl.sin(phi), ufl.sin(theta)))
+    return X
+
+
+def rectangle(comm: MPI.Comm, p0, p1, n, diagonal: str = "right"):
+    """Triangle mesh of the parameter rectangle ``[p0, p1]`` with ``n = (nx, ny)`` cells."""
+    return compat.rectangle_mesh(comm, p0, p1, n, diagonal)
+
+
+def from_gmsh_script(name: str, comm: MPI.Comm = MPI.COMM_WORLD, **params):
+    """Build the parameter mesh of ``meshes/<name>.py`` on rank 0 and distribute it.
+
+    The script defines ``build(gmsh, **params)``, which adds 2D entities and
+    physical groups to the current gmsh model and meshes it.  Returns
+    ``(mesh, cell_tags, facet_tags)``.
+    """
+    path = MESH_SCRIPTS / f"{name}.py"
+    if not path.is_file():
+        raise FileNotFoundError(f"no gmsh script {path}")
+    import gmsh
+    if comm.rank == 0:
+        spec = importlib.util.spec_from_file_location(f"fibershell_mesh_{name}", path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        gmsh.initialize()
+        gmsh.option.setNumber("General.Terminal", 0)
+        gmsh.model.add(name)
+        module.build(gmsh, **params)
+    try:
+        return compat.gmsh_model_to_mesh(gmsh.model, comm, rank=0)
+    finally:
+        if comm.rank == 0:
+            gmsh.finalize()

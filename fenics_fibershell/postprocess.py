@@ -1,0 +1,77 @@
+"""Evaluation of UFL quantities at points and as integrals; atomic result files."""
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import ufl
+
+from . import compat
+
+# Points inside the reference triangle (none on an edge): values there are
+# unambiguous whichever side of an inter-element edge they would fall on.
+INTERIOR_POINTS = np.array([[1 / 3, 1 / 3], [0.2, 0.6], [0.6, 0.2], [0.15, 0.15]])
+
+
+def values_at_points(expr, mesh, points=INTERIOR_POINTS):
+    """``(xi, values)`` of ``expr`` at ``points`` of every local cell.
+
+    ``xi`` has shape ``(m, 2)`` (parameter coordinates) and ``values`` shape
+    ``(m,) + expr.ufl_shape`` with ``m = cells * points``.
+    """
+    xi = ufl.SpatialCoordinate(mesh)
+    coords = compat.evaluate_at_reference_points(xi, mesh, points)
+    values = compat.evaluate_at_reference_points(expr, mesh, points)
+    m = coords.shape[0] * coords.shape[1]
+    return coords.reshape(m, 2), values.reshape((m,) + tuple(expr.ufl_shape))
+
+
+def integral(expr, mesh, quadrature_degree: int = 8, weight=1.0):
+    """Global ``int expr * weight d xi`` over the parameter domain.
+
+    Pass ``weight = Surface.area_ratio`` for an integral over the surface.
+    """
+    dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": quadrature_degree})
+    return compat.assemble_scalar(expr * weight * dx)
+
+
+def global_max(comm, local_values) -> float:
+    """Max over all ranks of ``local_values`` (0 for an empty local array)."""
+    local = float(np.max(local_values)) if np.size(local_values) else 0.0
+    from mpi4py import MPI
+    return comm.allreduce(local, op=MPI.MAX)
+
+
+def write_atomic(path, data: bytes | str, comm=None) -> None:
+    """Write ``path`` whole or not at all (temporary file, then rename), on rank 0."""
+    if comm is not None and comm.rank != 0:
+        return
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(fd, mode) as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def write_json(path, obj, comm=None) -> None:
+    """Atomic, indented JSON on rank 0."""
+    write_atomic(path, json.dumps(obj, indent=2, sort_keys=False) + "\n", comm)
+
+
+def save_figure_atomic(fig, path, comm=None) -> None:
+    """Save a matplotlib figure atomically on rank 0."""
+    if comm is not None and comm.rank != 0:
+        return
+    import io
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format=Path(path).suffix.lstrip(".") or "png", dpi=130, bbox_inches="tight")
+    write_atomic(path, buffer.getvalue())
