@@ -12,6 +12,7 @@ from mpi4py import MPI
 import dolfinx
 import dolfinx.fem
 import dolfinx.io
+import dolfinx.io.gmshio
 import dolfinx.mesh
 
 DOLFINX_VERSION = dolfinx.__version__
@@ -76,3 +77,8 @@ def library_versions() -> dict:
     return {"dolfinx": DOLFINX_VERSION, "ufl": ufl.__version__, "ffcx": ffcx.__version__,
             "basix": basix.__version__, "petsc4py": petsc4py.__version__,
             "mpi4py": __import__("mpi4py").__version__, "numpy": np.__version__}
+
+
+def function(V, name: str | None = None):
+    """A finite-element function (coefficient vector) on space ``V``."""
+    return dolfinx.fem.Function(V, name=name)

@@ -29,6 +29,27 @@ def values_at_points(expr, mesh, points=INTERIOR_POINTS):
     return coords.reshape(m, 2), values.reshape((m,) + tuple(expr.ufl_shape))
 
 
+def evaluate(mesh, expressions: dict, points=INTERIOR_POINTS):
+    """Evaluate many UFL expressions in one compiled kernel.
+
+    Returns ``(xi, values)`` with ``values[name]`` of shape ``(m,) + shape``.
+    """
+    names = list(expressions)
+    flat, shapes = [], []
+    for name in names:
+        e = expressions[name]
+        shape = tuple(e.ufl_shape)
+        shapes.append(shape)
+        flat += [e[idx] for idx in np.ndindex(*shape)] if shape else [e]
+    xi, stacked = values_at_points(ufl.as_vector(flat), mesh, points)
+    values, start = {}, 0
+    for name, shape in zip(names, shapes):
+        size = int(np.prod(shape)) if shape else 1
+        values[name] = stacked[:, start:start + size].reshape((-1,) + shape)
+        start += size
+    return xi, values
+
+
 def integral(expr, mesh, quadrature_degree: int = 8, weight=1.0):
     """Global ``int expr * weight d xi`` over the parameter domain.
 

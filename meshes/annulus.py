@@ -12,7 +12,7 @@ def build(gmsh, inner_radius=1.0, outer_radius=2.0, angle=2 * math.pi, h=0.25, o
     if angle >= 2 * math.pi - 1e-12:
         outer = occ.addDisk(0, 0, 0, outer_radius, outer_radius)
         hole = occ.addDisk(0, 0, 0, inner_radius, inner_radius)
-        (surface, _), = occ.cut([(2, outer)], [(2, hole)])[0]
+        [(_, surface)] = occ.cut([(2, outer)], [(2, hole)])[0]
     else:
         c = occ.addPoint(0, 0, 0)
         pts = [occ.addPoint(r * math.cos(t), r * math.sin(t), 0)
@@ -25,7 +25,8 @@ def build(gmsh, inner_radius=1.0, outer_radius=2.0, angle=2 * math.pi, h=0.25, o
         surface = occ.addPlaneSurface([loop])
         occ.remove([(0, c)])
     occ.synchronize()
-    gmsh.model.addPhysicalGroup(2, [surface], 1, name="shell")
+    gmsh.model.addPhysicalGroup(2, [surface], 1)
+    gmsh.model.setPhysicalName(2, 1, "shell")
     curves = {"inner": [], "outer": [], "start": [], "end": []}
     sector = angle < 2 * math.pi
     for dim, tag in gmsh.model.getBoundary([(2, surface)], oriented=False):
@@ -42,7 +43,8 @@ def build(gmsh, inner_radius=1.0, outer_radius=2.0, angle=2 * math.pi, h=0.25, o
             curves["outer"].append(tag)
     for number, (name, tags) in enumerate(curves.items(), start=1):
         if tags:
-            gmsh.model.addPhysicalGroup(1, tags, number, name=name)
+            gmsh.model.addPhysicalGroup(1, tags, number)
+            gmsh.model.setPhysicalName(1, number, name)
     gmsh.option.setNumber("Mesh.CharacteristicLengthMax", h)
     gmsh.model.mesh.generate(2)
     gmsh.model.mesh.setOrder(order)
