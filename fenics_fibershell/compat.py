@@ -5,6 +5,8 @@ sees meshes, UFL expressions, and NumPy arrays.
 """
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import ufl
 from mpi4py import MPI
@@ -16,6 +18,11 @@ import dolfinx.io.gmshio
 import dolfinx.mesh
 
 DOLFINX_VERSION = dolfinx.__version__
+
+# FFCx 0.5 builds every kernel with cffi verbose=True, and setuptools' distutils
+# then logs the gcc command lines at INFO on the root logger (resetting its
+# level each time).  A filter on the root logger itself drops just those.
+logging.getLogger().addFilter(lambda record: record.levelno >= logging.WARNING)
 
 # Interior-facet integrals need ghosted shared facets: with GhostMode.none a
 # 2-rank run silently loses facets (shared/notes/DOLFINX-0.5.2-FACTS.md).
@@ -82,3 +89,15 @@ def library_versions() -> dict:
 def function(V, name: str | None = None):
     """A finite-element function (coefficient vector) on space ``V``."""
     return dolfinx.fem.Function(V, name=name)
+
+
+def interpolate_expression(function, expr) -> None:
+    """Interpolate UFL ``expr`` into ``function`` at its element's interpolation points."""
+    points = function.function_space.element.interpolation_points()
+    function.interpolate(dolfinx.fem.Expression(expr, points))
+
+
+def write_vtk(filename, mesh, functions, time: float = 0.0) -> None:
+    """Write ``functions`` (all in one space) to ``filename`` (.pvd) as VTK Lagrange cells."""
+    with dolfinx.io.VTKFile(mesh.comm, str(filename), "w") as vtk:
+        vtk.write_function(list(functions), time)

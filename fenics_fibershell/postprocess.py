@@ -1,13 +1,18 @@
-"""Evaluation of UFL quantities at points and as integrals; atomic result files."""
+"""Output and post-processing: UFL quantities at points and as integrals, and
+result files and directories written whole or not at all."""
 from __future__ import annotations
 
+import io
 import json
 import os
+import shutil
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 import ufl
+from mpi4py import MPI
 
 from . import compat
 
@@ -62,7 +67,6 @@ def integral(expr, mesh, quadrature_degree: int = 8, weight=1.0):
 def global_max(comm, local_values) -> float:
     """Max over all ranks of ``local_values`` (0 for an empty local array)."""
     local = float(np.max(local_values)) if np.size(local_values) else 0.0
-    from mpi4py import MPI
     return comm.allreduce(local, op=MPI.MAX)
 
 
@@ -92,7 +96,39 @@ def save_figure_atomic(fig, path, comm=None) -> None:
     """Save a matplotlib figure atomically on rank 0."""
     if comm is not None and comm.rank != 0:
         return
-    import io
     buffer = io.BytesIO()
     fig.savefig(buffer, format=Path(path).suffix.lstrip(".") or "png", dpi=130, bbox_inches="tight")
     write_atomic(path, buffer.getvalue())
+
+
+@contextmanager
+def atomic_directory(path, comm: MPI.Comm = MPI.COMM_WORLD):
+    """Yield a staging directory that replaces ``path`` only if the block succeeds.
+
+    All ranks write into the same staging directory (created by rank 0 next to
+    ``path``); on error it is removed and ``path`` is left as it was.
+    """
+    path = Path(path).resolve()
+    staging = None
+    if comm.rank == 0:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        staging = tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.staging.")
+    staging = Path(comm.bcast(staging, root=0))
+    ok = False
+    try:
+        yield staging
+        ok = True
+    finally:
+        ok = comm.allreduce(ok, op=MPI.LAND)
+        if comm.rank == 0:
+            if ok:
+                if path.exists():
+                    old = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.old."))
+                    path.rename(old / path.name)
+                    staging.rename(path)
+                    shutil.rmtree(old)
+                else:
+                    staging.rename(path)
+            else:
+                shutil.rmtree(staging, ignore_errors=True)
+        comm.barrier()

@@ -20,8 +20,9 @@ packages=(
 die() { echo "install.sh: $*" >&2; exit 1; }
 
 # --- 1. the platform -----------------------------------------------------------
-[ -r /etc/os-release ] || die "cannot read /etc/os-release; fenics_fibershell supports Debian 12 (bookworm) only"
-. /etc/os-release
+os_release="${FIBERSHELL_OS_RELEASE:-/etc/os-release}"   # overridable for tests/test_install.py
+[ -r "$os_release" ] || die "cannot read $os_release; fenics_fibershell supports Debian 12 (bookworm) only"
+. "$os_release"
 if [ "${ID:-}" != "debian" ] || [ "${VERSION_ID:-}" != "12" ]; then
   die "this is ${PRETTY_NAME:-an unknown system}; fenics_fibershell is pinned to Debian 12 (bookworm),
 whose python3-dolfinx is DOLFINx 0.5.2. Use the Dockerfile (debian:12) on other systems."

@@ -1,0 +1,32 @@
+# make demo  -- the main job (installs everything first on a fresh Debian 12)
+# make test  -- the whole test suite, serial and under mpirun -n 2
+PYTHON  := .venv/bin/python
+STAMP   := .venv/.fibershell-installed
+MPIRUN  := mpirun --allow-run-as-root --oversubscribe -n 2
+DEMO_OUT ?= results/expanding_circle
+
+.PHONY: demo test test-serial test-mpi install clean
+
+demo: $(STAMP)
+	$(PYTHON) demos/expanding_circle.py --out $(DEMO_OUT)
+
+test: test-mpi test-serial
+
+# Rank 0 reports; rank 1's report goes to results/pytest-rank1.log (a failure
+# on either rank fails the run).
+test-mpi: $(STAMP)
+	@mkdir -p results
+	$(MPIRUN) sh -c 'if [ "$${OMPI_COMM_WORLD_RANK:-0}" = 0 ]; then exec $(PYTHON) -m pytest -q; \
+	  else exec $(PYTHON) -m pytest -q > results/pytest-rank1.log 2>&1; fi'
+
+test-serial: $(STAMP)
+	$(PYTHON) -m pytest
+
+install: $(STAMP)
+
+$(STAMP): scripts/install.sh pyproject.toml
+	bash scripts/install.sh
+	@touch $@
+
+clean:
+	rm -rf .venv results

@@ -1,0 +1,54 @@
+"""The set-up path: install script, Makefile, CI entry, Dockerfile and README agree."""
+import os
+import re
+import subprocess
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.serial
+
+
+def run_install(env_extra):
+    env = dict(os.environ, **env_extra)
+    return subprocess.run(["bash", str(ROOT / "scripts" / "install.sh")], env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.parametrize("release", ['ID=ubuntu\nVERSION_ID="22.04"\nPRETTY_NAME="Ubuntu 22.04"',
+                                     'ID=debian\nVERSION_ID="11"\nPRETTY_NAME="Debian GNU/Linux 11"'])
+def test_install_refuses_other_releases(tmp_path, release):
+    fake = tmp_path / "os-release"
+    fake.write_text(release + "\n")
+    result = run_install({"FIBERSHELL_OS_RELEASE": str(fake)})
+    assert result.returncode == 1
+    assert "Debian 12 (bookworm)" in result.stderr
+    assert "installing" not in result.stdout
+
+
+def test_install_second_run_installs_nothing():
+    result = run_install({})
+    assert result.returncode == 0, result.stderr
+    assert "installing" not in result.stdout and "creating venv" not in result.stdout
+    assert "ready (DOLFINx 0.5.2" in result.stdout
+
+
+def test_dockerfile_uses_the_install_script():
+    lines = [l.strip() for l in (ROOT / "Dockerfile").read_text().splitlines()
+             if l.strip() and not l.lstrip().startswith("#")]
+    assert lines[0] == "FROM debian:12"
+    runs = [l for l in lines if l.startswith("RUN")]
+    assert runs == ["RUN bash scripts/install.sh"], "the Dockerfile must install through scripts/install.sh only"
+    assert lines[-1] == 'CMD ["make", "demo"]'
+
+
+def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_command():
+    readme = (ROOT / "README.md").read_text()
+    blocks = re.findall(r"```(?:sh|bash)?\n(.*?)```", readme, re.S)
+    first = [l for l in blocks[0].splitlines() if l.strip() and not l.startswith("#")]
+    assert first == ["make demo", "make test"]
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert re.search(r"^make test$", ci, re.M)
+    makefile = (ROOT / "Makefile").read_text()
+    assert "scripts/install.sh" in makefile
