@@ -16,8 +16,8 @@ test: test-mpi test-serial
 # on either rank fails the run).
 test-mpi: $(STAMP)
 	@mkdir -p results
-	$(MPIRUN) sh -c 'if [ "$${OMPI_COMM_WORLD_RANK:-0}" = 0 ]; then exec $(PYTHON) -m pytest -q; \
-	  else exec $(PYTHON) -m pytest -q > results/pytest-rank1.log 2>&1; fi'
+	$(MPIRUN) sh -c 'if [ "$${OMPI_COMM_WORLD_RANK:-0}" = 0 ]; then exec $(PYTHON) -m pytest -q --color=no; \
+	  else exec $(PYTHON) -m pytest -q --color=no > results/pytest-rank1.log 2>&1; fi'
 
 test-serial: $(STAMP)
 	$(PYTHON) -m pytest
