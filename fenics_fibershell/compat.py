@@ -91,13 +91,114 @@ def function(V, name: str | None = None):
     return dolfinx.fem.Function(V, name=name)
 
 
+def interpolation_expression(expr, V):
+    """Compile UFL ``expr`` for interpolation into space ``V`` (reuse it every load step)."""
+    return dolfinx.fem.Expression(expr, V.element.interpolation_points())
+
+
 def interpolate_expression(function, expr) -> None:
-    """Interpolate UFL ``expr`` into ``function`` at its element's interpolation points."""
-    points = function.function_space.element.interpolation_points()
-    function.interpolate(dolfinx.fem.Expression(expr, points))
+    """Interpolate UFL ``expr`` (or a compiled one) into ``function``."""
+    if not isinstance(expr, dolfinx.fem.Expression):
+        expr = interpolation_expression(expr, function.function_space)
+    function.interpolate(expr)
 
 
 def write_vtk(filename, mesh, functions, time: float = 0.0) -> None:
     """Write ``functions`` (all in one space) to ``filename`` (.pvd) as VTK Lagrange cells."""
     with dolfinx.io.VTKFile(mesh.comm, str(filename), "w") as vtk:
         vtk.write_function(list(functions), time)
+
+
+# --- problem assembly --------------------------------------------------------
+import dolfinx.fem.petsc  # noqa: E402
+from petsc4py import PETSc  # noqa: E402
+
+
+def constant(mesh, value: float):
+    """A mesh constant (changed in place by ``.value = ...`` between solves)."""
+    return dolfinx.fem.Constant(mesh, PETSc.ScalarType(value))
+
+
+def tag_rectangle_edges(mesh, p0, p1):
+    """Facet tags 1..4 for the edges ``left, right, bottom, top`` of a rectangle mesh."""
+    fdim = mesh.topology.dim - 1
+    (x0, y0), (x1, y1) = p0, p1
+    tol = 1e-10 * max(abs(x1 - x0), abs(y1 - y0))
+    markers = [lambda x: np.isclose(x[0], x0, atol=tol), lambda x: np.isclose(x[0], x1, atol=tol),
+               lambda x: np.isclose(x[1], y0, atol=tol), lambda x: np.isclose(x[1], y1, atol=tol)]
+    facets, values = [], []
+    for tag, marker in enumerate(markers, start=1):
+        found = dolfinx.mesh.locate_entities_boundary(mesh, fdim, marker)
+        facets.append(found)
+        values.append(np.full(found.size, tag, dtype=np.int32))
+    facets, values = np.concatenate(facets), np.concatenate(values)
+    order = np.argsort(facets, kind="stable")
+    return dolfinx.mesh.meshtags(mesh, fdim, facets[order], values[order])
+
+
+def component_dofs(V, component: int, facet_tags, tag: int):
+    """``(dofs in V, dofs in the collapsed subspace, subspace)`` of one vector
+    component on the facets marked ``tag``."""
+    sub = V.sub(component)
+    collapsed, _ = sub.collapse()
+    facets = facet_tags.find(tag)
+    dofs = dolfinx.fem.locate_dofs_topological((sub, collapsed), facet_tags.dim, facets)
+    return dofs, collapsed
+
+
+def all_component_dofs(V, component: int):
+    """All dofs of one vector component: ``(dofs, collapsed subspace)``."""
+    sub = V.sub(component)
+    collapsed, _ = sub.collapse()
+    dofs = dolfinx.fem.locate_dofs_geometrical((sub, collapsed), lambda x: np.full(x.shape[1], True))
+    return dofs, collapsed
+
+
+def dirichlet_bc(V, component: int, dofs, value_function):
+    """Prescribe component ``component`` of V at ``dofs`` to ``value_function``."""
+    return dolfinx.fem.dirichletbc(value_function, dofs, V.sub(component))
+
+
+def compile_form(ufl_form, jit_params=None):
+    """JIT-compile one UFL form (FFCx + gcc, cached on disk)."""
+    return dolfinx.fem.form(ufl_form, jit_params=jit_params or {})
+
+
+def create_matrix(form):
+    return dolfinx.fem.petsc.create_matrix(form)
+
+
+def create_vector(form):
+    return dolfinx.fem.petsc.create_vector(form)
+
+
+def assemble_vector_into(b, forms):
+    """``b = sum of forms`` (ghost contributions accumulated)."""
+    with b.localForm() as local:
+        local.set(0.0)
+    for form in forms:
+        dolfinx.fem.petsc.assemble_vector(b, form)
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+
+def set_bc_residual(b, bcs, x):
+    """Residual rows of constrained dofs: ``x - g`` (0 once ``x`` satisfies the bcs)."""
+    dolfinx.fem.petsc.set_bc(b, bcs, x, -1.0)
+
+
+def assemble_matrix_into(A, forms, bcs):
+    """``A = sum of forms`` with constrained rows and columns replaced by identity."""
+    A.zeroEntries()
+    # Each call adds its form, then *inserts* the constrained diagonal: flush after
+    # each, since PETSc must not mix inserted and added values; the last sets 1.
+    for k, form in enumerate(forms):
+        dolfinx.fem.petsc.assemble_matrix(A, form, bcs, diagonal=1.0 if k == len(forms) - 1 else 0.0)
+        A.assemblyBegin(PETSc.Mat.AssemblyType.FLUSH)
+        A.assemblyEnd(PETSc.Mat.AssemblyType.FLUSH)
+    A.assemble()
+
+
+def set_bc_values(x, bcs):
+    """Put the prescribed values into the PETSc vector ``x``."""
+    dolfinx.fem.petsc.set_bc(x, bcs)
+    x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)

@@ -41,10 +41,12 @@ class Surface:
 
     ``x`` is a UFL 3-vector expression of the parameter coordinates that is
     twice differentiable on each cell (``X(xi) + u`` with ``u`` of degree
-    >= 2, or an analytic expression).
+    >= 2, or an analytic expression).  ``hessian`` may pass ``x_,ab`` in as a
+    ``ufl.variable`` so that energies can be differentiated with respect to
+    it (the C0 interior penalty needs ``dW/dx_,ab``).
     """
 
-    def __init__(self, x):
+    def __init__(self, x, hessian=None):
         self.x = x
         self.a_cov = grad(x)                                   # a_alpha = x_,alpha (e:tangentsl)
         self.a_ab = self.a_cov.T * self.a_cov                  # a_ab = a_a . a_b (e:a_ab)
@@ -52,7 +54,7 @@ class Surface:
         self.a_con = self.a_cov * self.a_AB                    # a^alpha = a^ab a_b (e:def_dualvector)
         normal = cross(self.a_cov[:, 0], self.a_cov[:, 1])
         self.n = normal / sqrt(dot(normal, normal))            # (e:normalmsl)
-        self.da = grad(grad(x))                                # a_alpha,beta = x_,alpha beta (e:curvector)
+        self.da = grad(grad(x)) if hessian is None else hessian  # a_alpha,beta = x_,alpha beta (e:curvector)
         self.b_ab = as_tensor(self.n[i] * self.da[i, al, be], (al, be))            # (e:bab2)
         self.Gamma = as_tensor(self.a_con[i, ga] * self.da[i, al, be], (ga, al, be))  # (e:Gamaab)
 
@@ -213,11 +215,14 @@ class Kinematics:
     u : UFL 3-vector -- the displacement, a ``Function`` or an expression.
     directions : list of reference fibre directions ``D_i^alpha``
         (see :class:`Fibre`), one per family.
+    hessian_variable : if true, the current ``x_,ab`` is the ``ufl.variable``
+        ``self.G``, for ``ufl.diff(W, kin.G)``.
     """
 
-    def __init__(self, X, u, directions=()):
+    def __init__(self, X, u, directions=(), hessian_variable=False):
         self.reference = Surface(X)
-        self.current = Surface(X + u)
+        self.G = ufl.variable(grad(grad(X + u))) if hessian_variable else None
+        self.current = Surface(X + u, self.G)
         self.fibres = [Fibre(self.current, self.reference, D) for D in directions]
 
     # -- surface strain measures (Table 2, (e:Kten)) ----------------------------

@@ -1,0 +1,76 @@
+"""C¹ continuity by a variationally consistent C0 interior penalty (C0-IP).
+
+The position ``x = X + u`` is only C0 across element edges, so its Hessian
+carries an edge Dirac ``-j nu_a nu_b delta_E`` with the normal-derivative jump
+``j = jump(grad(x), nu) = (x_,a^+ - x_,a^-) nu+^a`` (``nu+`` points from the
+``+`` into the ``-`` cell; ``shared/notes/C1-INTERIOR-PENALTY.md``).  For each
+effect whose energy ``W`` sees ``x_,ab`` (bending, torsion, in-plane bending),
+with ``P = dW/dx_,ab`` and the reference area ratio ``sqrt(det A)``:
+
+    residual_E = - int_E {sqrt(A) P} : (dj (x) nu (x) nu) ds
+                 + d/du [ int_E alpha / h 1/2 {sqrt(A) D(nu)} ({q} . j)^2 ds ] [v]
+
+The first line is the consistency term: a smooth solution satisfies the
+discrete equations (it is the edge part of ``int P : delta x_,ab``).  It is
+the *incomplete* variant: the symmetrising term ``{dP[v]} : (j nu nu)`` is
+left out, so the Jacobian needs one derivative of ``P`` rather than two
+(the symmetric form did not compile in 30 min for the full model).  The
+second line penalises only the jump component along the director ``q``
+(``n`` or ``c_i``) that the effect resists, with its reference-state
+stiffness ``D(nu)``: a membrane-only scene gets no edge terms at all.
+
+Clamped and symmetry edges use the same terms with the exterior side
+replaced by the prescribed slope (Nitsche): ``j = (grad(x) - grad(x_D)) nu``.
+"""
+from __future__ import annotations
+
+import ufl
+from ufl import avg, dot, grad, jump
+
+i, = ufl.indices(1)
+al, be = ufl.indices(2)
+
+
+def _consistency(P_weighted, dj, nu):
+    return -P_weighted[i, al, be] * dj[i] * nu[al] * nu[be]
+
+
+def interior_edges(effect, kin, u, v, alpha, consistent: bool, dS):
+    """Residual (UFL 1-form in ``v``) of one second-order ``effect`` on interior edges."""
+    mesh = u.ufl_function_space().mesh
+    nu = ufl.FacetNormal(mesh)
+    h = avg(ufl.CellDiameter(mesh))
+    sqrtA = kin.reference.area_ratio
+    j, dj = jump(grad(u), nu), jump(grad(v), nu)
+    form = 0
+    if consistent:
+        form += _consistency(avg(sqrtA * ufl.diff(effect.W, kin.G)), dj, nu("+")) * dS
+    penalty = 0
+    for term in effect.penalties:
+        penalty += 0.5 * alpha / h * avg(sqrtA * term.stiffness(nu)) * dot(avg(term.director), j) ** 2
+    return form + ufl.derivative(penalty * dS, u, v)
+
+
+def nitsche_edge(effect, kin, u, v, slope_target, alpha, consistent: bool, ds, out_of_plane_only: bool):
+    """Residual of ``effect`` on a boundary edge where ``x_,nu`` is prescribed.
+
+    ``slope_target`` is the prescribed displacement expression ``u_D`` whose
+    normal derivative the solution must match (clamped edge), or ``u`` itself
+    (with ``out_of_plane_only``) for a symmetry edge, where only ``n . j``
+    (``j`` measured against the unrotated slope) is constrained.
+    """
+    mesh = u.ufl_function_space().mesh
+    nu = ufl.FacetNormal(mesh)
+    h = ufl.CellDiameter(mesh)
+    sqrtA = kin.reference.area_ratio
+    j = (grad(u) - grad(slope_target)) * nu
+    dj = grad(v) * nu
+    form = 0
+    if consistent:
+        form += _consistency(sqrtA * ufl.diff(effect.W, kin.G), dj, nu) * ds
+    penalty = 0
+    for term in effect.penalties:
+        if out_of_plane_only and term.director is not kin.current.n:
+            continue
+        penalty += 0.5 * alpha / h * sqrtA * term.stiffness(nu) * dot(term.director, j) ** 2
+    return form + ufl.derivative(penalty * ds, u, v)

@@ -1,0 +1,128 @@
+"""Stored-energy terms, one small function per physical effect.
+
+Each function returns an :class:`Effect`: a strain-energy density ``W`` per
+unit *reference* area (force/length) written through the kinematics of
+:mod:`fenics_fibershell.kinematics`, and, for effects that see second
+derivatives of the position, the data the C0 interior penalty needs
+(:mod:`fenics_fibershell.c1`).  The model of the theory's Sec. "A simple
+generalized fabric model" (e:eg_W1) with ``shared/theory/ERRATA.md`` applied
+is the sum of these terms; the scene decides which exist.
+
+Parameters may be numbers, ``dolfinx`` Constants or UFL expressions of the
+parameter coordinates (e.g. ``K(R)``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import ufl
+from ufl import conditional, dot, inner, ln, lt
+
+from .kinematics import MEASURES, MODES, Fibre, Kinematics
+
+
+@dataclass
+class PenaltyTerm:
+    """One jump direction a second-derivative effect resists.
+
+    ``director`` is the current unit vector (``n`` or ``c_i``) whose component
+    of the normal-derivative jump the energy sees; ``stiffness(nu)`` the
+    reference-state modulus ``d2W/dG2 : (nu nu)(nu nu)`` for a parameter-space
+    edge normal ``nu`` (energy per reference area times length^2).
+    """
+    director: object
+    stiffness: Callable
+
+
+@dataclass
+class Effect:
+    """A named energy density and its interior-penalty data (empty if first-order)."""
+    name: str
+    W: object
+    penalties: list = field(default_factory=list)
+
+    @property
+    def second_order(self) -> bool:
+        return bool(self.penalties)
+
+
+def matrix(kin: Kinematics, mu, K, dilatation: str = "quadratic") -> Effect:
+    """Isotropic matrix ``U(J) + mu/2 (I1 - 2 - 2 ln J)`` (e:eg_W1, ERRATA item 1).
+
+    ``mu``, ``K``: surface shear and bulk moduli (force/length).  ``dilatation``:
+    ``"quadratic"`` for ``U = K/2 (J - 1)^2``, ``"none"`` for ``U = 0``.
+    """
+    J = kin.J
+    U = {"quadratic": 0.5 * K * (J - 1) ** 2, "none": 0.0}[dilatation]
+    return Effect("matrix", U + 0.5 * mu * (kin.I1 - 2 - 2 * ln(J)))
+
+
+def fibre_stretch(fibre: Fibre, eps_L, name: str, compression: bool = True) -> Effect:
+    """Fibre stretching ``eps_L/8 (Lambda - 1)^2``; nominal tension ``eps_L/2 (Lambda - 1)``.
+
+    ``compression=False`` switches the term off for ``Lambda < 1`` (fibres that
+    buckle rather than carry compression; the energy is then only C^1).
+    """
+    W = eps_L / 8 * (fibre.Lambda - 1) ** 2
+    if not compression:
+        W = conditional(lt(fibre.Lambda, 1.0), 0.0, W)
+    return Effect(f"fibre_stretch[{name}]", W)
+
+
+def fibre_angle(kin: Kinematics, k: int, m: int, eps_a, name: str) -> Effect:
+    """Angle linkage of families k, m: ``eps_a/4 (gamma_km - gamma^0_km)^2`` (e:eg_W1)."""
+    return Effect(f"fibre_angle[{name}]", eps_a / 4 * (kin.gamma(k, m) - kin.gamma0(k, m)) ** 2)
+
+
+def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Effect:
+    """Fibre bending or torsion ``beta/2 m^2`` (e:eg_W1).
+
+    ``mode``: ``normal`` (out-of-plane bending, ``beta_n``), ``geodesic``
+    (in-plane bending, ``beta_g``) or ``torsion`` (geodesic torsion,
+    ``beta_tau``).  ``measure``: ``absolute``, ``stretch_excluded`` or
+    ``nominal`` (Table 1).  ``beta``: force x length.
+    """
+    if mode not in MODES or measure not in MEASURES:
+        raise ValueError(f"fibre_bending: mode {mode!r} / measure {measure!r} not in {MODES} / {MEASURES}")
+    m = fibre.curvature_change(mode, measure)
+    L, c0 = fibre.reference.L_alpha, fibre.reference.c_alpha
+    # m is affine in x_,ab with coefficient director (x) T^ab, T = l l (normal,
+    # geodesic) or sym(l c) (torsion); the penalty uses T in the reference state.
+    if mode == "torsion":
+        director, T = fibre.surface.n, lambda nu: dot(L, nu) * dot(c0, nu)
+    else:
+        director = fibre.surface.n if mode == "normal" else fibre.c
+        T = lambda nu: dot(L, nu) ** 2
+    return Effect(f"fibre_{mode}[{name}]", 0.5 * beta * m ** 2,
+                  [PenaltyTerm(director, lambda nu: beta * T(nu) ** 2)])
+
+
+def koiter(kin: Kinematics, E, nu, thickness) -> Effect:
+    """Isotropic Koiter (St Venant–Kirchhoff) shell.
+
+    ``W = 1/2 [ Et/(1-nu^2) H:E:E + Et^3/(12(1-nu^2)) H:K:K ]`` with
+    ``H^abcd = nu A^ab A^cd + (1-nu)/2 (A^ac A^bd + A^ad A^bc)``, ``E_ab``
+    the Green–Lagrange strain (e:bEtensor) and ``K_ab = b_ab - B_ab`` (e:Kten).
+    ``E``: Young's modulus (force/length^2), ``thickness``: length.
+    """
+    A = kin.reference.a_AB
+
+    def HH(S):  # H^abcd S_ab S_cd
+        return nu * ufl.tr(A * S) ** 2 + (1 - nu) * inner(A * S, (A * S).T)
+
+    membrane = E * thickness / (1 - nu ** 2)
+    bending = E * thickness ** 3 / (12 * (1 - nu ** 2))
+    W = 0.5 * membrane * HH(kin.E_ab) + 0.5 * bending * HH(kin.K_ab)
+    return Effect("koiter", W, [PenaltyTerm(kin.current.n, lambda n_: bending * dot(n_, A * n_) ** 2)])
+
+
+def inextensibility_penalty(fibre: Fibre, penalty, name: str) -> Effect:
+    """Inextensibility ``g = Lambda - 1 = 0`` by a penalty ``penalty/2 g^2``."""
+    return Effect(f"inextensible[{name}]", 0.5 * penalty * (fibre.Lambda - 1) ** 2)
+
+
+def inextensibility_multiplier(fibre: Fibre, q, name: str) -> Effect:
+    """Inextensibility by a Lagrange multiplier ``q g`` (e:constrainedW);
+    ``q`` is the multiplier field (force/length), ``g = Lambda - 1``."""
+    return Effect(f"inextensible[{name}]", q * (fibre.Lambda - 1))

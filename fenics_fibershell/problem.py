@@ -1,0 +1,301 @@
+"""The discrete problem and its solution: forms per effect, PETSc SNES, load stepping.
+
+A :class:`ShellProblem` holds the displacement space on the parameter mesh,
+the load parameter ``t`` (0 to 1 along the load path), the energy effects and
+the boundary conditions.  :meth:`ShellProblem.compile` JIT-compiles one
+residual and one Jacobian form *per effect* (small kernels compile much faster
+than one large one, and an effect that a scene does not name is never built).
+:class:`LoadStepper` walks ``t`` from 0 to 1 with Newton (SNES) at each step
+and halves the step on divergence.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import ufl
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from . import c1, compat
+from .kinematics import Kinematics
+
+DEFAULT_SNES_OPTIONS = {
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "basic",   # 'bt' stalled on shells (DOLFINX-0.5.2-FACTS.md)
+    "snes_divergence_tolerance": -1,   # the default DTOL stops after one step
+    "snes_rtol": 1e-10, "snes_atol": 1e-10, "snes_stol": 0.0, "snes_max_it": 25,
+    "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
+    "mat_mumps_icntl_14": 100,         # workspace headroom (INFOG(1) = -9 otherwise)
+}
+
+
+@dataclass
+class Edge:
+    """A named boundary edge: its facet tag and the reference length element."""
+    name: str
+    tag: int
+
+
+@dataclass
+class Timings:
+    mesh: float = 0.0
+    jit: float = 0.0
+    assembly: float = 0.0
+    solve: float = 0.0
+    jit_per_form: dict = field(default_factory=dict)
+
+
+class ShellProblem:
+    """Kirchhoff–Love shell over a parameter mesh.
+
+    ``X_map(xi)`` is the reference map; ``degree`` the Lagrange degree (>= 2);
+    ``alpha`` the interior-penalty factor; ``consistent=False`` drops the
+    consistency term (the inconsistent penalty-only baseline).
+    """
+
+    def __init__(self, mesh, facet_tags, edges: dict, X_map, degree=2, quadrature_degree=None,
+                 alpha=None, consistent=True):
+        if degree < 2:
+            raise ValueError("degree must be >= 2: Kirchhoff-Love kinematics need second derivatives")
+        self.mesh, self.facet_tags, self.degree = mesh, facet_tags, degree
+        self.edges = {name: Edge(name, tag) for name, tag in edges.items()}
+        self.V = compat.vector_space(mesh, degree)
+        self.u = compat.function(self.V, "displacement")
+        self.v, self.du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
+        self.t = compat.constant(mesh, 0.0)
+        self.xi = ufl.SpatialCoordinate(mesh)
+        self.X = X_map(self.xi)
+        self.alpha = 8.0 * degree ** 2 if alpha is None else alpha
+        self.consistent = consistent
+        q = {"quadrature_degree": quadrature_degree or 2 * degree}
+        self.dx = ufl.Measure("dx", domain=mesh, metadata=q)
+        self.dS = ufl.Measure("dS", domain=mesh, metadata=q)
+        self.ds = ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags, metadata=q)
+        self.kin: Kinematics | None = None
+        self.effects, self.external = [], []
+        self.slope_edges = []          # (edge, u_D or None, out_of_plane_only)
+        self.bcs, self._bc_updates = [], []
+        self.reaction_dofs = {}        # (edge, component) -> local dofs
+        self.timings = Timings()
+
+    # -- model ---------------------------------------------------------------
+    def kinematics(self, directions) -> Kinematics:
+        """Kinematics with the current Hessian as a UFL variable (for ``dW/dx_,ab``)."""
+        self.kin = Kinematics(self.X, self.u, directions, hessian_variable=True)
+        return self.kin
+
+    def add_effect(self, effect):
+        self.effects.append(effect)
+
+    def edge(self, name) -> Edge:
+        return self.edges[name]
+
+    def reference_edge_length(self):
+        """``ds_0 / ds``: reference length per parameter length along an edge."""
+        nu = ufl.FacetNormal(self.mesh)
+        tangent = ufl.as_vector((-nu[1], nu[0]))
+        A = self.kin.reference.a_ab
+        return ufl.sqrt(ufl.dot(tangent, A * tangent))
+
+    # -- boundary conditions -------------------------------------------------
+    def prescribe(self, edge: str, component: int, value_expr):
+        """``u_component = value_expr`` on ``edge`` (UFL scalar of ``xi`` and ``t``)."""
+        e = self.edge(edge)
+        dofs, W = compat.component_dofs(self.V, component, self.facet_tags, e.tag)
+        g = compat.function(W)
+        self.bcs.append(compat.dirichlet_bc(self.V, component, dofs, g))
+        value_expr = ufl.as_ufl(value_expr)
+        if value_expr.ufl_domain() is None:          # a plain number: set once
+            g.x.array[:] = float(value_expr)
+        else:
+            self._bc_updates.append((g, compat.interpolation_expression(value_expr, W)))
+        self.reaction_dofs[(edge, component)] = dofs[0]
+
+    def fix_component_everywhere(self, component: int):
+        """``u_component = 0`` at every node: in-plane (membrane) problems with ``u_3 = 0``."""
+        dofs, W = compat.all_component_dofs(self.V, component)
+        self.bcs.append(compat.dirichlet_bc(self.V, component, dofs, compat.function(W)))
+
+    def clamp(self, edge: str, u_D):
+        """Clamped edge: ``u = u_D`` (a UFL 3-vector of ``xi`` and ``t``) and the
+        normal slope of ``u_D`` imposed weakly (Nitsche) for every second-order effect."""
+        for k in range(3):
+            self.prescribe(edge, k, u_D[k])
+        self.slope_edges.append((self.edge(edge), u_D, False))
+
+    def symmetry(self, edge: str, component: int):
+        """Symmetry edge: ``u_component = 0`` and no out-of-plane slope across it."""
+        self.prescribe(edge, component, ufl.as_ufl(0.0))
+        self.slope_edges.append((self.edge(edge), ufl.as_vector((0.0, 0.0, 0.0)), True))
+
+    def update_boundary_values(self):
+        for g, expr in self._bc_updates:
+            compat.interpolate_expression(g, expr)
+
+    # -- loads: external virtual work G_ext (e:Giie) -----------------------------
+    def traction(self, edge: str, T):
+        """Dead edge traction ``T`` (3-vector, force per reference length)."""
+        self.external.append(ufl.dot(T, self.v) * self.reference_edge_length() * self.ds(self.edge(edge).tag))
+
+    def edge_moment(self, edge: str, M, director):
+        """Edge moment ``M`` (force x length per reference length) on ``director``
+        (``kin.current.n`` out of plane, ``fibre.c`` in plane): work ``-M nu . d(director)``,
+        with ``nu`` the current outward in-plane edge normal.  Positive ``M`` with the
+        normal director bends the sheet towards ``+n``."""
+        nu = ufl.FacetNormal(self.mesh)
+        nu_cur = self.kin.current.a_con * nu
+        nu_cur = nu_cur / ufl.sqrt(ufl.dot(nu_cur, nu_cur))
+        d_director = ufl.derivative(director, self.u, self.v)
+        self.external.append(-M * ufl.dot(nu_cur, d_director) * self.reference_edge_length()
+                             * self.ds(self.edge(edge).tag))
+
+    def pressure(self, p):
+        """Follower pressure ``p`` along ``+n`` (force per current area)."""
+        a = self.kin.current.a_cov
+        self.external.append(p * ufl.dot(ufl.cross(a[:, 0], a[:, 1]), self.v) * self.dx)
+
+    def body_force(self, f):
+        """Dead body force ``f`` (3-vector, force per reference area)."""
+        self.external.append(ufl.dot(f, self.v) * self.kin.reference.area_ratio * self.dx)
+
+    # -- forms ---------------------------------------------------------------
+    def effect_residual(self, effect):
+        """Residual 1-form of one effect: cell part plus, if it sees ``x_,ab``, its edge terms."""
+        kin, u, v = self.kin, self.u, self.v
+        form = ufl.derivative(effect.W * kin.reference.area_ratio * self.dx, u, v)
+        if effect.second_order:
+            form += c1.interior_edges(effect, kin, u, v, self.alpha, self.consistent, self.dS)
+            for edge, u_D, out_of_plane_only in self.slope_edges:
+                form += c1.nitsche_edge(effect, kin, u, v, u_D, self.alpha, self.consistent,
+                                        self.ds(edge.tag), out_of_plane_only)
+        return form
+
+    def compile(self, jit_params=None):
+        """Compile residual and Jacobian forms, one pair per effect (and loads)."""
+        pairs = [(e.name, self.effect_residual(e)) for e in self.effects]
+        if self.external:
+            pairs.append(("loads", -sum(self.external)))
+        self.residual_forms, self.jacobian_forms = [], []
+        for name, F in pairs:
+            start = time.perf_counter()
+            self.residual_forms.append(compat.compile_form(F, jit_params))
+            self.jacobian_forms.append(compat.compile_form(ufl.derivative(F, self.u, self.du), jit_params))
+            self.timings.jit_per_form[name] = time.perf_counter() - start
+        self.timings.jit = sum(self.timings.jit_per_form.values())
+        # Interior-facet forms have the widest sparsity: cell and boundary couplings are inside it.
+        widest = next((J for J, (n, _) in zip(self.jacobian_forms, pairs)
+                       if any(e.name == n and e.second_order for e in self.effects)), self.jacobian_forms[0])
+        self.A = compat.create_matrix(widest)
+        self.b = compat.create_vector(self.residual_forms[0])
+
+    @property
+    def num_dofs(self) -> int:
+        index_map = self.V.dofmap.index_map
+        return index_map.size_global * self.V.dofmap.index_map_bs
+
+    # -- SNES callbacks ----------------------------------------------------------
+    def _F(self, snes, x, b):
+        start = time.perf_counter()
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        x.copy(self.u.vector)
+        self.u.vector.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        compat.assemble_vector_into(b, self.residual_forms)
+        compat.set_bc_residual(b, self.bcs, x)
+        self.timings.assembly += time.perf_counter() - start
+
+    def _J(self, snes, x, A, P):
+        start = time.perf_counter()
+        compat.assemble_matrix_into(A, self.jacobian_forms, self.bcs)
+        self.timings.assembly += time.perf_counter() - start
+
+    def reactions(self):
+        """Resultant internal force on each constrained (edge, component), from the
+        assembled residual without boundary conditions (sum of nodal forces)."""
+        compat.assemble_vector_into(self.b, self.residual_forms)
+        owned = self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs
+        values = self.b.array_r
+        out = {}
+        for key, dofs in self.reaction_dofs.items():
+            local = float(values[dofs[dofs < owned]].sum())
+            out[key] = self.mesh.comm.allreduce(local, op=MPI.SUM)
+        return out
+
+
+class StepFailed(RuntimeError):
+    """Newton did not converge and step cutting ran out of tries."""
+
+
+class LoadStepper:
+    """Newton (PETSc SNES) along the load path ``t: 0 -> 1``.
+
+    ``steps`` equal steps are tried; a diverged step is retried with half the
+    increment, at most ``max_cuts`` times in a row.  ``options`` are PETSc
+    options (see :data:`DEFAULT_SNES_OPTIONS`) passed through under the prefix
+    ``fibershell_``.
+    """
+
+    def __init__(self, problem: ShellProblem, steps=1, max_cuts=6, options=None, log=print):
+        self.problem, self.steps, self.max_cuts, self.log = problem, steps, max_cuts, log
+        comm = problem.mesh.comm
+        self.snes = PETSc.SNES().create(comm)
+        prefix = f"fibershell_{id(self)}_"
+        self.snes.setOptionsPrefix(prefix)
+        opts = PETSc.Options()
+        for key, value in {**DEFAULT_SNES_OPTIONS, **(options or {})}.items():
+            opts[prefix + key] = value
+        self.snes.setFromOptions()
+        self.snes.setFunction(problem._F, problem.b)
+        self.snes.setJacobian(problem._J, problem.A)
+        self.x = problem.u.vector.copy()
+        self.history = []   # one dict per converged step
+
+    def _solve_at(self, t) -> tuple[bool, int]:
+        p = self.problem
+        p.t.value = t
+        p.update_boundary_values()
+        p.u.vector.copy(self.x)
+        compat.set_bc_values(self.x, p.bcs)
+        start = time.perf_counter()
+        self.snes.solve(None, self.x)
+        p.timings.solve += time.perf_counter() - start
+        reason, its = self.snes.getConvergedReason(), self.snes.getIterationNumber()
+        finite = np.isfinite(self.snes.getFunctionNorm())
+        ok = reason > 0 and finite
+        if ok:
+            self.x.copy(p.u.vector)
+            p.u.vector.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        return ok, its
+
+    def run(self, on_step=None):
+        """Walk the load path; ``on_step(t)`` is called after every converged step.
+
+        Raises :class:`StepFailed` (the last converged state stays in ``u``)."""
+        p = self.problem
+        t, dt, cuts = 0.0, 1.0 / self.steps, 0
+        saved = p.u.vector.copy()
+        while t < 1.0 - 1e-12:
+            target = min(1.0, t + dt)
+            ok, its = self._solve_at(target)
+            if not ok:
+                saved.copy(p.u.vector)           # the SNES callbacks wrote its iterates into u
+                p.u.vector.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+                p.t.value = t
+                cuts += 1
+                if cuts > self.max_cuts:
+                    raise StepFailed(f"Newton diverged at t = {target:.6g} after {cuts - 1} step cuts "
+                                     f"(last converged t = {t:.6g}, SNES reason "
+                                     f"{self.snes.getConvergedReason()})")
+                dt *= 0.5
+                self.log(f"  step to t = {target:.6g} diverged ({its} its): cutting to dt = {dt:.4g}")
+                continue
+            t, cuts = target, 0
+            p.u.vector.copy(saved)
+            self.history.append({"t": t, "newton_iterations": its})
+            self.log(f"  t = {t:.6g}: converged in {its} Newton iterations "
+                     f"(|F| = {self.snes.getFunctionNorm():.2e})")
+            if on_step is not None:
+                on_step(t)
+        p.t.value = 1.0
+        return self.history
