@@ -63,7 +63,8 @@ def nitsche_edge(effect, kin, u, v, slope_target, alpha, consistent: bool, ds, o
     nu = ufl.FacetNormal(mesh)
     h = ufl.CellDiameter(mesh)
     sqrtA = kin.reference.area_ratio
-    j = (grad(u) - grad(slope_target)) * nu
+    target_slope = grad(slope_target) if slope_target.ufl_domain() is not None else ufl.zero((3, 2))
+    j = (grad(u) - target_slope) * nu
     dj = grad(v) * nu
     form = 0
     if consistent:

@@ -25,7 +25,9 @@ DEFAULT_SNES_OPTIONS = {
     "snes_type": "newtonls",
     "snes_linesearch_type": "basic",   # 'bt' stalled on shells (DOLFINX-0.5.2-FACTS.md)
     "snes_divergence_tolerance": -1,   # the default DTOL stops after one step
-    "snes_rtol": 1e-10, "snes_atol": 1e-10, "snes_stol": 0.0, "snes_max_it": 25,
+    # |F| has a round-off floor that grows with stiffness and mesh size: the step
+    # test (|dx| < stol |x|) ends Newton there instead of an absolute |F| target.
+    "snes_rtol": 1e-10, "snes_atol": 1e-12, "snes_stol": 1e-11, "snes_max_it": 25,
     "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
     "mat_mumps_icntl_14": 100,         # workspace headroom (INFOG(1) = -9 otherwise)
 }
@@ -67,7 +69,8 @@ class ShellProblem:
         self.t = compat.constant(mesh, 0.0)
         self.xi = ufl.SpatialCoordinate(mesh)
         self.X = X_map(self.xi)
-        self.alpha = 8.0 * degree ** 2 if alpha is None else alpha
+        # a Constant, so that a penalty sweep reuses the compiled forms
+        self.alpha = compat.constant(mesh, 8.0 * degree ** 2 if alpha is None else alpha)
         self.consistent = consistent
         q = {"quadrature_degree": quadrature_degree or 2 * degree}
         self.dx = ufl.Measure("dx", domain=mesh, metadata=q)
@@ -231,13 +234,17 @@ class LoadStepper:
     """Newton (PETSc SNES) along the load path ``t: 0 -> 1``.
 
     ``steps`` equal steps are tried; a diverged step is retried with half the
-    increment, at most ``max_cuts`` times in a row.  ``options`` are PETSc
+    increment, at most ``max_cuts`` times in a row, and the increment doubles
+    again (up to ``1/steps``) after a step that took at most ``easy_iterations``.
+    Each step starts from the secant extrapolation of the last two states.  ``options`` are PETSc
     options (see :data:`DEFAULT_SNES_OPTIONS`) passed through under the prefix
     ``fibershell_``.
     """
 
-    def __init__(self, problem: ShellProblem, steps=1, max_cuts=6, options=None, log=print):
+    def __init__(self, problem: ShellProblem, steps=1, max_cuts=6, options=None, log=print,
+                 easy_iterations=5):
         self.problem, self.steps, self.max_cuts, self.log = problem, steps, max_cuts, log
+        self.easy_iterations = easy_iterations
         comm = problem.mesh.comm
         self.snes = PETSc.SNES().create(comm)
         prefix = f"fibershell_{id(self)}_"
@@ -251,11 +258,11 @@ class LoadStepper:
         self.x = problem.u.vector.copy()
         self.history = []   # one dict per converged step
 
-    def _solve_at(self, t) -> tuple[bool, int]:
+    def _solve_at(self, t, guess) -> tuple[bool, int]:
         p = self.problem
         p.t.value = t
         p.update_boundary_values()
-        p.u.vector.copy(self.x)
+        guess.copy(self.x)
         compat.set_bc_values(self.x, p.bcs)
         start = time.perf_counter()
         self.snes.solve(None, self.x)
@@ -275,9 +282,15 @@ class LoadStepper:
         p = self.problem
         t, dt, cuts = 0.0, 1.0 / self.steps, 0
         saved = p.u.vector.copy()
+        previous, t_previous = None, None     # the converged state before `saved`
+        guess = saved.duplicate()
         while t < 1.0 - 1e-12:
             target = min(1.0, t + dt)
-            ok, its = self._solve_at(target)
+            # Secant predictor: extrapolate the last two converged states to `target`.
+            saved.copy(guess)
+            if previous is not None:
+                guess.axpy((target - t) / (t - t_previous), saved - previous)
+            ok, its = self._solve_at(target, guess)
             if not ok:
                 saved.copy(p.u.vector)           # the SNES callbacks wrote its iterates into u
                 p.u.vector.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -290,7 +303,12 @@ class LoadStepper:
                 dt *= 0.5
                 self.log(f"  step to t = {target:.6g} diverged ({its} its): cutting to dt = {dt:.4g}")
                 continue
-            t, cuts = target, 0
+            if previous is None:
+                previous = saved.duplicate()
+            saved.copy(previous)
+            t_previous, t, cuts = t, target, 0
+            if its <= self.easy_iterations:     # grow a cut step back towards 1/steps
+                dt = min(2 * dt, 1.0 / self.steps)
             p.u.vector.copy(saved)
             self.history.append({"t": t, "newton_iterations": its})
             self.log(f"  t = {t:.6g}: converged in {its} Newton iterations "
