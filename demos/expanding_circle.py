@@ -44,7 +44,7 @@ def log(message):
 
 # ## Mesh, reference map and fibres
 start = time.perf_counter()
-mesh, _, _ = geometry.from_gmsh_script("annulus", comm, inner_radius=1.0, outer_radius=2.0, h=args.h)
+mesh, _, _, _ = geometry.from_gmsh_script("annulus", comm, inner_radius=1.0, outer_radius=2.0, h=args.h)
 xi = ufl.SpatialCoordinate(mesh)
 X = geometry.plane(xi)                          # Cartesian parametrisation
 V = compat.vector_space(mesh, 2)

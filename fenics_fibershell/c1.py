@@ -35,11 +35,12 @@ def _consistency(P_weighted, dj, nu):
     return -P_weighted[i, al, be] * dj[i] * nu[al] * nu[be]
 
 
-def interior_edges(effect, kin, u, v, alpha, consistent: bool, dS):
-    """Residual (UFL 1-form in ``v``) of one second-order ``effect`` on interior edges."""
+def interior_edges(effect, kin, u, v, alpha, consistent: bool, dS, h):
+    """Residual (UFL 1-form in ``v``) of one second-order ``effect`` on interior
+    edges; ``h`` is the cell size (a DG0 function)."""
     mesh = u.ufl_function_space().mesh
     nu = ufl.FacetNormal(mesh)
-    h = avg(ufl.CellDiameter(mesh))
+    h = avg(h)
     sqrtA = kin.reference.area_ratio
     j, dj = jump(grad(u), nu), jump(grad(v), nu)
     form = 0
@@ -51,7 +52,7 @@ def interior_edges(effect, kin, u, v, alpha, consistent: bool, dS):
     return form + ufl.derivative(penalty * dS, u, v)
 
 
-def nitsche_edge(effect, kin, u, v, slope_target, alpha, consistent: bool, ds, out_of_plane_only: bool):
+def nitsche_edge(effect, kin, u, v, slope_target, alpha, consistent: bool, ds, h, out_of_plane_only: bool):
     """Residual of ``effect`` on a boundary edge where ``x_,nu`` is prescribed.
 
     ``slope_target`` is the prescribed displacement expression ``u_D`` whose
@@ -61,7 +62,6 @@ def nitsche_edge(effect, kin, u, v, slope_target, alpha, consistent: bool, ds, o
     """
     mesh = u.ufl_function_space().mesh
     nu = ufl.FacetNormal(mesh)
-    h = ufl.CellDiameter(mesh)
     sqrtA = kin.reference.area_ratio
     target_slope = grad(slope_target) if slope_target.ufl_domain() is not None else ufl.zero((3, 2))
     j = (grad(u) - target_slope) * nu

@@ -1,8 +1,13 @@
-"""The ``fibershell`` command."""
+"""The ``fibershell`` command: ``run`` a scene, ``verify`` the benchmarks, ``info``.
+
+Exit codes: 0 success, 1 a solver failure or a failed benchmark, 2 bad input.
+"""
 from __future__ import annotations
 
 import argparse
 import sys
+
+from mpi4py import MPI
 
 
 def _info(_args) -> int:
@@ -13,12 +18,39 @@ def _info(_args) -> int:
     return 0
 
 
+def _run(args) -> int:
+    from .simulation import run_scene
+    result = run_scene(args.scene, args.out)
+    if MPI.COMM_WORLD.rank == 0:
+        print(f"wrote {args.out}/result.json ({result['status']})")
+    return 0 if result["status"] == "ok" else 1
+
+
+def _verify(args) -> int:
+    from .verify import run_all
+    return 0 if run_all(json_path=args.json, only=args.case) else 1
+
+
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="fibershell", description=__doc__)
+    from .scene import SceneError
+    parser = argparse.ArgumentParser(prog="fibershell", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("info", help="print the versions of the numerical stack").set_defaults(run=_info)
+    run = sub.add_parser("run", help="run a scene file")
+    run.add_argument("scene", help="scene file (TOML)")
+    run.add_argument("--out", required=True, help="output directory (replaced whole on success)")
+    run.set_defaults(run=_run)
+    verify = sub.add_parser("verify", help="run the benchmark suite against its analytic references")
+    verify.add_argument("--json", help="also write the table as JSON")
+    verify.add_argument("--case", action="append", help="run only this case (repeatable)")
+    verify.set_defaults(run=_verify)
     args = parser.parse_args(argv)
-    return args.run(args)
+    try:
+        return args.run(args)
+    except SceneError as e:
+        if MPI.COMM_WORLD.rank == 0:
+            print(f"fibershell: error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -55,6 +55,21 @@ def scalar_space(mesh, degree: int, family: str = "Lagrange"):
     return dolfinx.fem.FunctionSpace(mesh, (family, degree))
 
 
+def cell_size(mesh):
+    """Cell diameters (parameter space) as a DG0 function: ``ufl.CellDiameter``
+    is only implemented for affine cells in this UFL, and gmsh meshes are curved."""
+    tdim = mesh.topology.dim
+    index_map = mesh.topology.index_map(tdim)
+    cells = np.arange(index_map.size_local + index_map.num_ghosts, dtype=np.int32)
+    dofmap = mesh.geometry.dofmap
+    x = mesh.geometry.x
+    corners = np.array([x[dofmap.links(c)[:3]] for c in cells])          # (cells, 3, 3)
+    edges = corners[:, [1, 2, 0]] - corners
+    h = function(scalar_space(mesh, 0, "DG"), "cell_size")
+    h.x.array[:] = np.linalg.norm(edges, axis=2).max(axis=1)
+    return h
+
+
 def num_local_cells(mesh) -> int:
     """Cells owned by this rank (ghosts excluded)."""
     return mesh.topology.index_map(mesh.topology.dim).size_local
@@ -70,10 +85,11 @@ def evaluate_at_reference_points(expr, mesh, points: np.ndarray) -> np.ndarray:
 
 
 def assemble_scalar(integrand_form) -> float:
-    """Global value of a scalar UFL form (summed over ranks)."""
-    mesh = integrand_form.ufl_domain().ufl_cargo()
-    local = dolfinx.fem.assemble_scalar(dolfinx.fem.form(integrand_form))
-    return mesh.comm.allreduce(local, op=MPI.SUM)
+    """Global value of a scalar form (UFL or compiled), summed over ranks."""
+    if not isinstance(integrand_form, dolfinx.fem.FormMetaClass):
+        integrand_form = dolfinx.fem.form(integrand_form)
+    local = dolfinx.fem.assemble_scalar(integrand_form)
+    return integrand_form.mesh.comm.allreduce(local, op=MPI.SUM)
 
 
 def library_versions() -> dict:

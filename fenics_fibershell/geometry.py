@@ -72,8 +72,12 @@ def from_gmsh_script(name: str, comm: MPI.Comm = MPI.COMM_WORLD, **params):
         gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add(name)
         module.build(gmsh, **params)
+        if gmsh.model.mesh.getNodes()[0].size == 0:
+            raise RuntimeError(f"gmsh script {path} produced an empty mesh")
+    names = comm.bcast({gmsh.model.getPhysicalName(1, tag): tag for _, tag in gmsh.model.getPhysicalGroups(1)}
+                       if comm.rank == 0 else None, root=0)
     try:
-        return compat.gmsh_model_to_mesh(gmsh.model, comm, rank=0)
+        return (*compat.gmsh_model_to_mesh(gmsh.model, comm, rank=0), names)
     finally:
         if comm.rank == 0:
             gmsh.finalize()

@@ -72,6 +72,7 @@ class ShellProblem:
         # a Constant, so that a penalty sweep reuses the compiled forms
         self.alpha = compat.constant(mesh, 8.0 * degree ** 2 if alpha is None else alpha)
         self.consistent = consistent
+        self.h = compat.cell_size(mesh)
         q = {"quadrature_degree": quadrature_degree or 2 * degree}
         self.dx = ufl.Measure("dx", domain=mesh, metadata=q)
         self.dS = ufl.Measure("dS", domain=mesh, metadata=q)
@@ -169,10 +170,10 @@ class ShellProblem:
         kin, u, v = self.kin, self.u, self.v
         form = ufl.derivative(effect.W * kin.reference.area_ratio * self.dx, u, v)
         if effect.second_order:
-            form += c1.interior_edges(effect, kin, u, v, self.alpha, self.consistent, self.dS)
+            form += c1.interior_edges(effect, kin, u, v, self.alpha, self.consistent, self.dS, self.h)
             for edge, u_D, out_of_plane_only in self.slope_edges:
                 form += c1.nitsche_edge(effect, kin, u, v, u_D, self.alpha, self.consistent,
-                                        self.ds(edge.tag), out_of_plane_only)
+                                        self.ds(edge.tag), self.h, out_of_plane_only)
         return form
 
     def compile(self, jit_params=None):

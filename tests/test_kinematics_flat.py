@@ -89,7 +89,8 @@ def test_expanding_circle_integral(square):
 
 def test_expanding_circle_on_gmsh_annulus_with_p2_displacement(check):
     """The same state on the gmsh annulus, with u a P2 Function (exact for F = lam I)."""
-    mesh, _, facet_tags = geometry.from_gmsh_script("annulus", comm, inner_radius=1.0, outer_radius=2.0, h=0.3)
+    mesh, _, facet_tags, edges = geometry.from_gmsh_script("annulus", comm, inner_radius=1.0, outer_radius=2.0, h=0.3)
+    assert set(edges) == {"inner", "outer"}
     assert comm.allreduce(facet_tags.values.size, op=MPI.SUM) > 0
     V = compat.vector_space(mesh, 2)
     u = compat.function(V)

@@ -1,0 +1,373 @@
+"""Scene files (TOML): schema, validation, expressions.
+
+A scene names the geometry, the fibre families, the energy terms, the
+boundary conditions and loads along the load path ``t: 0 -> 1``, the
+discretisation, the solver and the outputs.  :func:`load` checks it whole
+and returns a :class:`Scene` with every default filled in; any problem raises
+:class:`SceneError` naming the file and the key (``file: energy[1].mu: ...``).
+
+Values that may vary in space or along the load path are numbers or
+expression strings in ``x, y`` (parameter coordinates), ``t`` (load
+parameter), ``r = sqrt(x^2 + y^2)``, ``phi = atan2(y, x)``, ``pi`` and the
+scene's own ``[parameters]``, with ``sqrt, sin, cos, tan, exp, ln, atan2``.
+See ``docs/scenes.md``.
+"""
+from __future__ import annotations
+
+import ast
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+EDGE_COMPONENTS = {"x": 0, "y": 1, "z": 2}
+FUNCTIONS = ("sqrt", "sin", "cos", "tan", "exp", "ln", "atan2", "abs")
+COORDINATES = ("x", "y", "t", "r", "phi")
+QUANTITIES = ("H", "kappa", "J", "I1")                        # surface averages
+FIBRE_QUANTITIES = ("lambda", "kappa_n", "kappa_g", "tau_g")  # "lambda[warp]"
+
+
+class SceneError(ValueError):
+    """A scene that cannot be run; the message names the file and the key."""
+
+    def __init__(self, path, key, message):
+        self.path, self.key = str(path), key
+        super().__init__(f"{path}: {key}: {message}" if key else f"{path}: {message}")
+
+
+@dataclass
+class Scene:
+    path: Path
+    data: dict          # the resolved scene: every key present, defaults filled in
+
+    def __getitem__(self, key):
+        return self.data[key]
+
+
+class _Table:
+    """Read one TOML table, recording which keys were used so that unknown or
+    misspelled ones can be reported with a suggestion."""
+
+    def __init__(self, path, key, table, out):
+        if not isinstance(table, dict):
+            raise SceneError(path, key, f"must be a table, got {type(table).__name__}")
+        self.path, self.key, self.table, self.out = path, key, table, out
+
+    def name(self, key):
+        return f"{self.key}.{key}" if self.key else key
+
+    def get(self, key, kind, default=None, required=False, choices=None, check=None):
+        if key not in self.table:
+            if required:
+                raise SceneError(self.path, self.name(key), "is required")
+            self.out[key] = default
+            return default
+        value = self.table[key]
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if kind is not None and not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
+            expected = kind.__name__ if isinstance(kind, type) else " or ".join(k.__name__ for k in kind)
+            raise SceneError(self.path, self.name(key), f"must be {expected}, got {value!r}")
+        if choices is not None and value not in choices:
+            raise SceneError(self.path, self.name(key), f"must be one of {', '.join(map(str, choices))}; got {value!r}")
+        if check is not None:
+            check(self.name(key), value)
+        self.out[key] = value
+        return value
+
+    def sub(self, key, default=None):
+        table = self.table.get(key, {} if default is None else default)
+        out = {}
+        self.out[key] = out
+        return _Table(self.path, self.name(key), table, out)
+
+    def finish(self):
+        unknown = set(self.table) - set(self.out)
+        for key in sorted(unknown):
+            close = difflib.get_close_matches(key, list(self.out), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise SceneError(self.path, self.name(key), f"unknown key{hint}; known: {', '.join(sorted(self.out))}")
+        return self.out
+
+
+def _finite(path, nonnegative=False, positive=False):
+    def check(key, value):
+        if isinstance(value, str):
+            return
+        if not math.isfinite(value):
+            raise SceneError(path, key, f"must be finite, got {value!r}")
+        if positive and value <= 0:
+            raise SceneError(path, key, f"must be > 0, got {value!r}")
+        if nonnegative and value < 0:
+            raise SceneError(path, key, f"must be >= 0, got {value!r}")
+    return check
+
+
+class Expressions:
+    """Turn scene values (numbers or expression strings) into UFL or floats."""
+
+    def __init__(self, path, parameters: dict):
+        self.path, self.parameters = path, parameters
+
+    def check(self, key, value, allow=COORDINATES):
+        """Validate an expression string now, so errors surface before any compile."""
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if not math.isfinite(value):
+                raise SceneError(self.path, key, f"must be finite, got {value!r}")
+            return
+        if not isinstance(value, str):
+            raise SceneError(self.path, key, f"must be a number or an expression string, got {value!r}")
+        try:
+            tree = ast.parse(value, mode="eval")
+        except SyntaxError as e:
+            raise SceneError(self.path, key, f"cannot parse expression {value!r}: {e.msg}") from None
+        known = set(allow) | set(self.parameters) | {"pi"}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Call):
+                if not isinstance(node.func, ast.Name) or node.func.id not in FUNCTIONS:
+                    raise SceneError(self.path, key, f"{value!r}: only the functions {', '.join(FUNCTIONS)} may be called")
+            elif isinstance(node, ast.Name) and node.id not in known and node.id not in FUNCTIONS:
+                raise SceneError(self.path, key, f"{value!r}: unknown name {node.id!r} (known: {', '.join(sorted(known))})")
+            elif not isinstance(node, (ast.Expression, ast.BinOp, ast.UnaryOp, ast.Call, ast.Name, ast.Constant,
+                                       ast.Load, ast.operator, ast.unaryop)):
+                raise SceneError(self.path, key, f"{value!r}: {type(node).__name__} is not allowed in expressions")
+
+    def number(self, value) -> float:
+        """Float value of a constant expression (parameters and functions only)."""
+        if not isinstance(value, str):
+            return float(value)
+        names = {"pi": math.pi, "sqrt": math.sqrt, "sin": math.sin, "cos": math.cos, "tan": math.tan,
+                 "exp": math.exp, "ln": math.log, "atan2": math.atan2, "abs": abs, **self.parameters}
+        return float(eval(compile(ast.parse(value, mode="eval"), "<scene>", "eval"), {"__builtins__": {}}, names))
+
+    def ufl(self, value, xi, t):
+        """UFL expression of ``value`` on the parameter coordinates ``xi`` and load ``t``."""
+        import ufl
+        if not isinstance(value, str):
+            return ufl.as_ufl(float(value))
+        names = {"x": xi[0], "y": xi[1], "t": t, "r": ufl.sqrt(xi[0] ** 2 + xi[1] ** 2),
+                 "phi": ufl.atan_2(xi[1], xi[0]), "pi": math.pi,
+                 "sqrt": ufl.sqrt, "sin": ufl.sin, "cos": ufl.cos, "tan": ufl.tan, "exp": ufl.exp,
+                 "ln": ufl.ln, "atan2": ufl.atan_2, "abs": abs, **self.parameters}
+        return eval(compile(ast.parse(value, mode="eval"), "<scene>", "eval"), {"__builtins__": {}}, names)
+
+
+# --- the schema ---------------------------------------------------------------
+ENERGY_TERMS = {
+    "matrix": {"mu": "stiffness", "K": "field", "dilatation": ("quadratic", "none")},
+    "fibre_stretch": {"fibres": "families", "eps_L": "stiffness", "compression": bool},
+    "fibre_angle": {"fibres": "pair", "eps_a": "stiffness"},
+    "fibre_bending": {"fibres": "families", "mode": ("normal", "geodesic", "torsion"),
+                      "measure": ("absolute", "stretch_excluded", "nominal"), "beta": "stiffness"},
+    "koiter": {"E": "stiffness", "nu": "ratio", "thickness": "length"},
+    "inextensible": {"fibres": "families", "method": ("penalty",), "penalty": "stiffness"},
+}
+ENERGY_DEFAULTS = {"K": 0.0, "dilatation": "quadratic", "compression": True, "measure": "nominal",
+                   "method": "penalty"}
+BOUNDARY_TYPES = ("displacement", "clamped", "symmetry", "traction", "moment")
+
+
+def load(path) -> Scene:
+    """Read and validate the scene file ``path``."""
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(path, "", "no such scene file")
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise SceneError(path, "", f"not valid TOML: {e}") from None
+    out: dict = {}
+    top = _Table(path, "", raw, out)
+    top.get("title", str, default=path.stem)
+    params = top.get("parameters", dict, default={})
+    for key, value in params.items():
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+            raise SceneError(path, f"parameters.{key}", f"must be a finite number, got {value!r}")
+    expr = Expressions(path, {k: float(v) for k, v in params.items()})
+    finite, nonneg, positive = _finite(path), _finite(path, nonnegative=True), _finite(path, positive=True)
+
+    g = top.sub("geometry")
+    mesh = g.get("mesh", str, required=True)
+    if mesh == "rectangle":
+        corners = g.get("corners", list, required=True)
+        if (len(corners) != 2 or any(not isinstance(c, list) or len(c) != 2 for c in corners)
+                or not all(isinstance(v, (int, float)) for c in corners for v in c)):
+            raise SceneError(path, "geometry.corners", "must be [[x0, y0], [x1, y1]]")
+        if corners[1][0] <= corners[0][0] or corners[1][1] <= corners[0][1]:
+            raise SceneError(path, "geometry.corners", "needs x1 > x0 and y1 > y0")
+        cells = g.get("cells", list, required=True)
+        if len(cells) != 2 or not all(isinstance(n, int) and n > 0 for n in cells):
+            raise SceneError(path, "geometry.cells", "must be [nx, ny] with positive integers")
+        g.get("diagonal", str, default="right", choices=("right", "left", "crossed", "right_left", "left_right"))
+        edge_names = ["left", "right", "bottom", "top"]
+    elif mesh.startswith("gmsh:"):
+        from .geometry import MESH_SCRIPTS
+        script = MESH_SCRIPTS / f"{mesh[5:]}.py"
+        if not script.is_file():
+            raise SceneError(path, "geometry.mesh", f"no gmsh script {script}")
+        g.get("options", dict, default={})
+        edge_names = g.get("edges", list, required=True)
+    else:
+        raise SceneError(path, "geometry.mesh", f"must be 'rectangle' or 'gmsh:<script in meshes/>', got {mesh!r}")
+    g.get("map", str, default="plane", choices=("plane", "polar", "cylinder", "sphere", "linear"))
+    if out["geometry"]["map"] in ("cylinder", "sphere"):
+        g.get("radius", float, required=True, check=positive)
+    if out["geometry"]["map"] == "linear":
+        m = g.get("matrix", list, required=True)
+        if len(m) != 3 or any(not isinstance(row, list) or len(row) != 2 for row in m):
+            raise SceneError(path, "geometry.matrix", "must be 3 rows of 2 entries (X = M xi)")
+        for k, row in enumerate(m):
+            for l_, v in enumerate(row):
+                expr.check(f"geometry.matrix[{k}][{l_}]", v, allow=())
+    g.finish()
+
+    d = top.sub("discretisation")
+    degree = d.get("degree", int, default=2, choices=(2, 3, 4))
+    d.get("quadrature_degree", int, default=2 * degree, check=positive)
+    d.get("penalty", float, default=8.0 * degree ** 2, check=positive)
+    d.get("consistent", bool, default=True)
+    d.get("in_plane", bool, default=False)
+    d.finish()
+
+    fibres = top.get("fibres", list, default=[])
+    out["fibres"] = []
+    names = []
+    for k, raw_f in enumerate(fibres):
+        fo: dict = {}
+        f = _Table(path, f"fibres[{k}]", raw_f, fo)
+        name = f.get("name", str, required=True)
+        if name in names:
+            raise SceneError(path, f"fibres[{k}].name", f"duplicate fibre family {name!r}")
+        names.append(name)
+        if ("direction" in raw_f) == ("angle" in raw_f):
+            raise SceneError(path, f"fibres[{k}]", "give exactly one of 'direction' ([D1, D2]) and 'angle' (degrees)")
+        if "direction" in raw_f:
+            D = f.get("direction", list)
+            if len(D) != 2:
+                raise SceneError(path, f"fibres[{k}].direction", "must have two components [D^1, D^2]")
+            for m_, c in enumerate(D):
+                expr.check(f"fibres[{k}].direction[{m_}]", c, allow=("x", "y", "r", "phi"))
+            if all(isinstance(c, (int, float)) for c in D) and math.hypot(*D) == 0.0:
+                raise SceneError(path, f"fibres[{k}].direction", "has zero length")
+        else:
+            expr.check(f"fibres[{k}].angle", f.get("angle", (int, float, str)), allow=("x", "y", "r", "phi"))
+        f.finish()
+        out["fibres"].append(fo)
+
+    def family(key, value):
+        if value not in names:
+            raise SceneError(path, key, f"unknown fibre family {value!r} (families: {', '.join(names) or 'none'})")
+
+    energies = top.get("energy", list, required=True)
+    out["energy"] = []
+    for k, raw_e in enumerate(energies):
+        eo: dict = {}
+        e = _Table(path, f"energy[{k}]", raw_e, eo)
+        term = e.get("term", str, required=True, choices=tuple(ENERGY_TERMS))
+        for key, spec in ENERGY_TERMS[term].items():
+            name = f"energy[{k}].{key}"
+            required = key not in ENERGY_DEFAULTS
+            if spec == "stiffness" or spec == "length":
+                e.get(key, (int, float), required=required, default=ENERGY_DEFAULTS.get(key), check=nonneg)
+                eo[key] = float(eo[key])
+            elif spec == "ratio":
+                e.get(key, (int, float), required=True, check=finite)
+                if not -1.0 < eo[key] < 0.5:
+                    raise SceneError(path, name, f"Poisson ratio must lie in (-1, 0.5), got {eo[key]}")
+            elif spec == "field":
+                e.get(key, (int, float, str), default=ENERGY_DEFAULTS.get(key))
+                expr.check(name, eo[key], allow=("x", "y", "r", "phi"))
+                if not isinstance(eo[key], str) and eo[key] < 0:
+                    raise SceneError(path, name, f"must be >= 0, got {eo[key]}")
+            elif spec in ("families", "pair"):
+                fams = e.get(key, list, required=True)
+                for m_, fam in enumerate(fams):
+                    family(f"{name}[{m_}]", fam)
+                if spec == "pair" and (len(fams) != 2 or fams[0] == fams[1]):
+                    raise SceneError(path, name, "must name two different fibre families")
+                if not fams:
+                    raise SceneError(path, name, "must name at least one fibre family")
+            elif spec is bool:
+                e.get(key, bool, default=ENERGY_DEFAULTS[key])
+            else:
+                e.get(key, str, default=ENERGY_DEFAULTS.get(key), required=required, choices=spec)
+        e.finish()
+        out["energy"].append(eo)
+
+    boundary = top.get("boundary", list, default=[])
+    out["boundary"] = []
+    for k, raw_b in enumerate(boundary):
+        bo: dict = {}
+        b = _Table(path, f"boundary[{k}]", raw_b, bo)
+        kind = b.get("type", str, required=True, choices=BOUNDARY_TYPES)
+        edge = b.get("edge", str, required=True)
+        if edge not in edge_names:
+            raise SceneError(path, f"boundary[{k}].edge", f"unknown edge {edge!r} (this mesh has: {', '.join(edge_names)})")
+        if kind == "displacement":
+            comps = b.get("components", dict, required=True)
+            if not comps:
+                raise SceneError(path, f"boundary[{k}].components", "must prescribe at least one of x, y, z")
+            for c, v in comps.items():
+                if c not in EDGE_COMPONENTS:
+                    raise SceneError(path, f"boundary[{k}].components.{c}", "components are x, y, z")
+                expr.check(f"boundary[{k}].components.{c}", v)
+        elif kind in ("clamped", "traction"):
+            value = b.get("value", list, default=[0.0, 0.0, 0.0] if kind == "clamped" else None, required=kind == "traction")
+            if len(value) != 3:
+                raise SceneError(path, f"boundary[{k}].value", "must have three components")
+            for m_, v in enumerate(value):
+                expr.check(f"boundary[{k}].value[{m_}]", v)
+        elif kind == "symmetry":
+            b.get("component", str, required=True, choices=tuple(EDGE_COMPONENTS))
+        elif kind == "moment":
+            expr.check(f"boundary[{k}].M", b.get("M", (int, float, str), required=True))
+            director = b.get("director", str, default="normal")
+            if director != "normal":
+                family(f"boundary[{k}].director", director)
+        b.finish()
+        out["boundary"].append(bo)
+
+    loads = top.sub("loads")
+    loads.get("pressure", (int, float, str), default=0.0)
+    expr.check("loads.pressure", out["loads"]["pressure"])
+    bf = loads.get("body_force", list, default=[0.0, 0.0, 0.0])
+    if len(bf) != 3:
+        raise SceneError(path, "loads.body_force", "must have three components")
+    for m_, v in enumerate(bf):
+        expr.check(f"loads.body_force[{m_}]", v)
+    loads.finish()
+
+    s = top.sub("solver")
+    s.get("steps", int, default=1, check=positive)
+    s.get("max_cuts", int, default=6, check=nonneg)
+    s.get("options", dict, default={})
+    s.finish()
+
+    o = top.sub("output")
+    o.get("vtk", bool, default=True)
+    for kind in ("reaction", "edge_average"):
+        items = o.get(kind, list, default=[])
+        for k, item in enumerate(items):
+            io_: dict = {}
+            it = _Table(path, f"output.{kind}[{k}]", item, io_)
+            it.get("name", str, required=True)
+            edge = it.get("edge", str, required=True)
+            if edge not in edge_names:
+                raise SceneError(path, f"output.{kind}[{k}].edge", f"unknown edge {edge!r} (this mesh has: {', '.join(edge_names)})")
+            it.get("component", str, required=True, choices=tuple(EDGE_COMPONENTS))
+            it.finish()
+            items[k] = io_
+    averages = o.get("average", list, default=[])
+    valid = list(QUANTITIES) + [f"{q}[{n}]" for q in FIBRE_QUANTITIES for n in names] + (
+        ["shear_angle"] if len(names) >= 2 else [])
+    for k, item in enumerate(averages):
+        io_ = {}
+        it = _Table(path, f"output.average[{k}]", item, io_)
+        it.get("name", str, required=True)
+        it.get("quantity", str, required=True, choices=valid)
+        it.finish()
+        averages[k] = io_
+    o.finish()
+    top.finish()
+    return Scene(path, out)

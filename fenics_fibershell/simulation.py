@@ -1,0 +1,261 @@
+"""Run a scene: build the problem it describes, walk the load path, write the results.
+
+Only the energy terms a scene names are built, so only their forms are
+compiled.  Results go to one directory, written whole or not at all:
+``result.json``, ``load_curves.png`` and ``fields/*.pvd`` (VTK Lagrange cells).
+"""
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import ufl
+from mpi4py import MPI
+
+from . import compat, energy, geometry, postprocess
+from .kinematics import direction_at_angle
+from .problem import LoadStepper, ShellProblem, StepFailed
+from .scene import EDGE_COMPONENTS, Expressions, Scene, SceneError
+
+
+def _log(comm, message):
+    if comm.rank == 0:
+        print(message, flush=True)
+
+
+def build_mesh(scene: Scene, comm):
+    """``(mesh, facet_tags, edges)`` with ``edges`` mapping names to facet tags."""
+    g = scene["geometry"]
+    if g["mesh"] == "rectangle":
+        p0, p1 = g["corners"]
+        mesh = geometry.rectangle(comm, p0, p1, g["cells"], g["diagonal"])
+        tags = compat.tag_rectangle_edges(mesh, p0, p1)
+        return mesh, tags, {"left": 1, "right": 2, "bottom": 3, "top": 4}
+    mesh, _, tags, names = geometry.from_gmsh_script(g["mesh"][5:], comm, **g["options"])
+    missing = [e for e in g["edges"] if e not in names]
+    if missing:
+        raise SceneError(scene.path, "geometry.edges", f"the mesh has no edge(s) {missing} (it has {sorted(names)})")
+    return mesh, tags, {e: names[e] for e in g["edges"]}
+
+
+def reference_map(scene: Scene, expr: Expressions):
+    g = scene["geometry"]
+    if g["map"] == "cylinder":
+        return geometry.cylinder(g["radius"])
+    if g["map"] == "sphere":
+        return geometry.sphere(g["radius"])
+    if g["map"] == "linear":
+        rows = [[expr.number(v) for v in row] for row in g["matrix"]]
+        return lambda xi: ufl.as_matrix(rows) * xi
+    return {"plane": geometry.plane, "polar": geometry.polar}[g["map"]]
+
+
+class Simulation:
+    """A scene turned into a :class:`ShellProblem` with its outputs."""
+
+    def __init__(self, scene: Scene, comm=MPI.COMM_WORLD, log=None):
+        self.scene, self.comm = scene, comm
+        self.log = log or (lambda m: _log(comm, m))
+        start = time.perf_counter()
+        self.mesh, self.facet_tags, self.edges = build_mesh(scene, comm)
+        mesh_time = time.perf_counter() - start
+        d = scene["discretisation"]
+        self.expr = Expressions(scene.path, scene["parameters"])
+        p = self.problem = ShellProblem(self.mesh, self.facet_tags, self.edges, reference_map(scene, self.expr),
+                                        degree=d["degree"], quadrature_degree=d["quadrature_degree"],
+                                        alpha=d["penalty"], consistent=d["consistent"])
+        p.timings.mesh = mesh_time
+        self.family = {f["name"]: k for k, f in enumerate(scene["fibres"])}
+        self.kin = p.kinematics([self._direction(f) for f in scene["fibres"]])
+        for entry in scene["energy"]:
+            for effect in self._effects(entry):
+                p.add_effect(effect)
+        self._boundary()
+        self._outputs()
+
+    # -- scene -> model ------------------------------------------------------------
+    def value(self, v):
+        return self.expr.ufl(v, self.problem.xi, self.problem.t)
+
+    def _direction(self, f):
+        if "direction" in f:
+            return ufl.as_vector([self.value(c) for c in f["direction"]])
+        from .kinematics import Surface
+        return direction_at_angle(Surface(self.problem.X), self.value(f["angle"]) * math.pi / 180)
+
+    def _effects(self, e):
+        kin, fam = self.kin, self.family
+        term = e["term"]
+        if term == "matrix":
+            return [energy.matrix(kin, e["mu"], self.value(e["K"]), e["dilatation"])]
+        if term == "koiter":
+            return [energy.koiter(kin, e["E"], e["nu"], e["thickness"])]
+        if term == "fibre_angle":
+            a, b = e["fibres"]
+            return [energy.fibre_angle(kin, fam[a], fam[b], e["eps_a"], f"{a},{b}")]
+        fibres = [(name, kin.fibres[fam[name]]) for name in e["fibres"]]
+        if term == "fibre_stretch":
+            return [energy.fibre_stretch(f, e["eps_L"], n, e["compression"]) for n, f in fibres]
+        if term == "fibre_bending":
+            return [energy.fibre_bending(f, e["mode"], e["beta"], e["measure"], n) for n, f in fibres]
+        return [energy.inextensibility_penalty(f, e["penalty"], n) for n, f in fibres]
+
+    def _boundary(self):
+        p = self.problem
+        if self.scene["discretisation"]["in_plane"]:
+            p.fix_component_everywhere(2)
+        for b in self.scene["boundary"]:
+            kind, edge = b["type"], b["edge"]
+            if kind == "displacement":
+                for c, v in b["components"].items():
+                    if self.scene["discretisation"]["in_plane"] and c == "z":
+                        continue
+                    p.prescribe(edge, EDGE_COMPONENTS[c], self.value(v))
+            elif kind == "clamped":
+                p.clamp(edge, ufl.as_vector([self.value(v) for v in b["value"]]))
+            elif kind == "symmetry":
+                p.symmetry(edge, EDGE_COMPONENTS[b["component"]])
+            elif kind == "traction":
+                p.traction(edge, ufl.as_vector([self.value(v) for v in b["value"]]))
+            else:
+                director = (self.kin.current.n if b["director"] == "normal"
+                            else self.kin.fibres[self.family[b["director"]]].c)
+                p.edge_moment(edge, self.value(b["M"]), director)
+        loads = self.scene["loads"]
+        if loads["pressure"] != 0.0:
+            p.pressure(self.value(loads["pressure"]))
+        if any(v != 0.0 for v in loads["body_force"]):
+            p.body_force(ufl.as_vector([self.value(v) for v in loads["body_force"]]))
+
+    def _quantity(self, name):
+        kin = self.kin
+        if name in ("H", "kappa"):
+            return getattr(kin.current, name)
+        if name in ("J", "I1"):
+            return getattr(kin, name)
+        if name == "shear_angle":
+            return kin.shear_angle(0, 1)
+        q, fam = name[:-1].split("[")
+        f = kin.fibres[self.family[fam]]
+        return {"lambda": f.lam, "kappa_n": f.kappa_n, "kappa_g": f.kappa_g, "tau_g": f.tau_g}[q]
+
+    def _outputs(self):
+        p, out = self.problem, self.scene["output"]
+        for k, r in enumerate(out["reaction"]):
+            if (r["edge"], EDGE_COMPONENTS[r["component"]]) not in p.reaction_dofs:
+                raise SceneError(self.scene.path, f"output.reaction[{k}]",
+                                 f"component {r['component']} of edge {r['edge']!r} is not prescribed: "
+                                 "reactions exist only where displacements are")
+        sqrtA = self.kin.reference.area_ratio
+        self.scalar_forms = {}
+        for r in out["edge_average"]:
+            ds = p.ds(self.edges[r["edge"]])
+            w = p.reference_edge_length()
+            self.scalar_forms[r["name"]] = (p.u[EDGE_COMPONENTS[r["component"]]] * w * ds, w * ds)
+        for a in out["average"]:
+            self.scalar_forms[a["name"]] = (self._quantity(a["quantity"]) * sqrtA * p.dx, sqrtA * p.dx)
+
+    def evaluate_outputs(self) -> dict:
+        """Named outputs at the current state."""
+        values = {}
+        reactions = self.problem.reactions() if self.scene["output"]["reaction"] else {}
+        for r in self.scene["output"]["reaction"]:
+            values[r["name"]] = reactions[(r["edge"], EDGE_COMPONENTS[r["component"]])]
+        for name, (num, den) in self.compiled_outputs.items():
+            values[name] = compat.assemble_scalar(num) / compat.assemble_scalar(den)
+        return values
+
+    # -- running ---------------------------------------------------------------------
+    def run(self):
+        """Compile, walk the load path; returns the result dictionary (``status`` ok/failed)."""
+        p, s = self.problem, self.scene["solver"]
+        total = time.perf_counter()
+        self.log(f"{self.scene['title']}: {p.num_dofs} dofs, degree {p.degree}, {self.comm.size} rank(s); "
+                 f"effects: {', '.join(e.name for e in p.effects)}")
+        p.compile()
+        self.compiled_outputs = {n: (compat.compile_form(a), compat.compile_form(b))
+                                 for n, (a, b) in self.scalar_forms.items()}
+        self.log(f"  JIT {p.timings.jit:.1f} s (" + ", ".join(f"{k} {v:.1f} s" for k, v in p.timings.jit_per_form.items()) + ")")
+        self.series = {"t": [0.0]}
+        for name, v in self.evaluate_outputs().items():
+            self.series[name] = [v]
+        stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=s["options"], log=self.log)
+
+        def record(t):
+            self.series["t"].append(t)
+            for name, v in self.evaluate_outputs().items():
+                self.series[name].append(v)
+
+        status, message = "ok", ""
+        try:
+            stepper.run(on_step=record)
+        except StepFailed as e:
+            status, message = "failed", str(e)
+            self.log(f"  FAILED: {e}")
+        t = p.timings
+        return {
+            "status": status, "message": message, "scene": self.scene.data, "scene_file": str(self.scene.path),
+            "dofs": p.num_dofs, "ranks": self.comm.size,
+            "outputs": {k: v[-1] for k, v in self.series.items() if k != "t"},
+            "series": self.series, "steps": stepper.history,
+            "newton_iterations": [h["newton_iterations"] for h in stepper.history],
+            "timings_s": {"mesh": t.mesh, "jit": t.jit, "jit_per_form": t.jit_per_form,
+                          "assembly": t.assembly, "linear_solve": t.solve,
+                          "total": time.perf_counter() - total + t.mesh},
+            "versions": compat.library_versions(),
+        }
+
+    def fields(self):
+        """Functions to write: displacement; per family stretch and curvatures; shear angle."""
+        p, kin = self.problem, self.kin
+        scalars = {}
+        for name, k in self.family.items():
+            f = kin.fibres[k]
+            scalars.update({f"stretch[{name}]": f.lam, f"kappa_n[{name}]": f.kappa_n,
+                            f"kappa_g[{name}]": f.kappa_g, f"tau_g[{name}]": f.tau_g})
+        if len(self.family) >= 2:
+            scalars["shear_angle"] = kin.shear_angle(0, 1)
+        S = compat.scalar_space(self.mesh, p.degree)
+        out = []
+        for name, e in scalars.items():
+            fn = compat.function(S, name)
+            compat.interpolate_expression(fn, e)
+            out.append(fn)
+        return [p.u], out
+
+
+def plot_load_curves(result, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    series = result["series"]
+    names = [k for k in series if k != "t"]
+    fig, axes = plt.subplots(1, max(1, len(names)), figsize=(4.2 * max(1, len(names)), 3.6), squeeze=False)
+    for ax, name in zip(axes[0], names):
+        ax.plot(series["t"], series[name], "o-", ms=3)
+        ax.set_xlabel("load parameter t")
+        ax.set_title(name)
+        ax.grid(alpha=0.3)
+    fig.suptitle(result["scene"]["title"], fontsize=10)
+    fig.tight_layout()
+    postprocess.save_figure_atomic(fig, path)
+    plt.close(fig)
+
+
+def run_scene(path, out, comm=MPI.COMM_WORLD, log=None) -> dict:
+    """Load, run and write a scene; raises SceneError before anything is written."""
+    from .scene import load
+    scene = load(path)
+    sim = Simulation(scene, comm, log)
+    result = sim.run()
+    with postprocess.atomic_directory(out, comm) as staging:
+        postprocess.write_json(staging / "result.json", result, comm)
+        if comm.rank == 0 and len(result["series"]["t"]) > 1 and len(result["series"]) > 1:
+            plot_load_curves(result, staging / "load_curves.png")
+        if scene["output"]["vtk"]:
+            vector, scalars = sim.fields()
+            compat.write_vtk(Path(staging) / "fields" / "displacement.pvd", sim.mesh, vector)
+            if scalars:
+                compat.write_vtk(Path(staging) / "fields" / "fibres.pvd", sim.mesh, scalars)
+    return result

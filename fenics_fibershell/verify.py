@@ -1,0 +1,173 @@
+"""``fibershell verify``: the benchmark scenes of ``demos/benchmarks/`` against the
+theory's analytic solutions (with ``shared/theory/ERRATA.md`` applied).
+
+Each case runs its scene in-process and compares named outputs along the
+load path with reference values derived here from the energy.  A case passes
+when the largest relative error over the path is within its tolerance.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from mpi4py import MPI
+
+from . import postprocess
+from .scene import load
+from .simulation import Simulation
+
+BENCHMARKS = Path(__file__).resolve().parent.parent / "demos" / "benchmarks"
+
+
+# --- analytic references -------------------------------------------------------
+def biaxial_forces(p, lam_l, lam_h, mu, eps_L, eps_a):
+    """(F1, F2) of (e:eg4_sol), matrix mu/2 (I1 - 2 - 2 ln J) (ERRATA item 1)."""
+    L, H = p["L"], p["H"]
+    l, h, D2 = lam_l * L, lam_h * H, L ** 2 + H ** 2
+    J = lam_l * lam_h
+    tau = 0.5 * eps_L * ((l * l + h * h) / D2 - 1)
+    dg = (l * l - h * h) / D2 - (L * L - H * H) / D2
+    F1 = h / J * (mu * (lam_l ** 2 - 1) + 2 * l * l / D2 * tau + eps_a * l * l / D2 * dg)
+    F2 = l / J * (mu * (lam_h ** 2 - 1) + 2 * h * h / D2 * tau - eps_a * h * h / D2 * dg)
+    return F1, F2
+
+
+def uniaxial_lam_h(p, lam_l, mu, eps_L, eps_a):
+    """Solve F2(lam_l, lam_h) = 0 for lam_h by Newton (ERRATA item 2)."""
+    lam_h = 1.0
+    for _ in range(60):
+        f = biaxial_forces(p, lam_l, lam_h, mu, eps_L, eps_a)[1]
+        df = (biaxial_forces(p, lam_l, lam_h + 1e-7, mu, eps_L, eps_a)[1]
+              - biaxial_forces(p, lam_l, lam_h - 1e-7, mu, eps_L, eps_a)[1]) / 2e-7
+        step = f / df
+        lam_h -= step
+        if abs(step) < 1e-15:
+            break
+    return lam_h
+
+
+def _energy(scene, term):
+    return next(e for e in scene["energy"] if e["term"] == term)
+
+
+def biaxial_reference(scene, t):
+    p = scene["parameters"]
+    lam_l, lam_h = 1 + (p["lam_l"] - 1) * t, 1 + (p["lam_h"] - 1) * t
+    F1, F2 = biaxial_forces(p, lam_l, lam_h, _energy(scene, "matrix")["mu"],
+                            _energy(scene, "fibre_stretch")["eps_L"], _energy(scene, "fibre_angle")["eps_a"])
+    return {"F1": F1, "F2": F2}
+
+
+def uniaxial_reference(scene, t):
+    p = scene["parameters"]
+    mu, eps_L, eps_a = (_energy(scene, "matrix")["mu"], _energy(scene, "fibre_stretch")["eps_L"],
+                        _energy(scene, "fibre_angle")["eps_a"])
+    lam_l = 1 + (p["lam_l"] - 1) * t
+    lam_h = uniaxial_lam_h(p, lam_l, mu, eps_L, eps_a)
+    return {"F1": biaxial_forces(p, lam_l, lam_h, mu, eps_L, eps_a)[0], "top_uy": (lam_h - 1) * p["H"]}
+
+
+def picture_frame_reference(scene, t):
+    """Edge force R_s (cos phi, sin phi) on the top edge, R_s = 1/2 eps_a sin(theta) L0."""
+    p = scene["parameters"]
+    theta = p["theta_max"] * t
+    phi = 0.5 * (theta + math.pi / 2)
+    R_s = 0.5 * _energy(scene, "fibre_angle")["eps_a"] * math.sin(theta) * p["L0"]
+    return {"Rx_top": R_s * math.cos(phi), "Ry_top": R_s * math.sin(phi), "shear_angle": theta}
+
+
+def annulus_reference(scene, t):
+    """Reaction on the cut phi = 0 (ERRATA item 5): the y-reaction is -R_nu.
+
+    The matrix shear term adds its isotropic Cauchy stress mu (lam^2 - 1)/lam^2
+    over the current cut length lam (R_o - R_i)."""
+    p = scene["parameters"]
+    lam = 1 + (p["lam"] - 1) * t
+    J, Ri, Ro = lam ** 2, p["R_i"], p["R_o"]
+    eps_L, mu = _energy(scene, "fibre_stretch")["eps_L"], _energy(scene, "matrix")["mu"]
+    R_nu = (0.5 * eps_L * (J - 1) * lam * (Ro * math.log(Ro) - Ri * math.log(Ri))
+            + p["K0"] * (J - 1) * lam * (Ro - Ri) + mu * (lam ** 2 - 1) * (Ro - Ri) / lam)
+    return {"cut_force_y": -R_nu, "stretch": lam}
+
+
+def pure_bending_reference(scene, t):
+    """lam_l, lam_s = 1 and H = M/(2 beta lam_l^3) (ERRATA item 3)."""
+    p = scene["parameters"]
+    M = p["M_max"] * t
+    mu, beta = _energy(scene, "matrix")["mu"], p["beta"]
+    lam_l = math.sqrt(0.5 + math.sqrt(0.25 - M * M / (mu * beta)))
+    kappa = M / (beta * lam_l ** 3)
+    theta, S = kappa * lam_l * p["S"], p["S"]
+    u1 = (math.sin(theta) / kappa - S) if kappa else 0.0
+    u3 = ((1 - math.cos(theta)) / kappa) if kappa else 0.0
+    return {"lam_l": lam_l, "lam_s": 1.0, "H": kappa / 2, "tip_u1": u1, "tip_u3": u3}
+
+
+@dataclass
+class Case:
+    name: str
+    scene: str
+    reference: Callable
+    rtol: float
+    note: str = ""
+
+
+CASES = [
+    Case("biaxial", "biaxial.toml", biaxial_reference, 1e-8, "reaction forces (e:eg4_sol)"),
+    Case("uniaxial", "uniaxial.toml", uniaxial_reference, 1e-8, "free horizontal edges, F2 = 0"),
+    Case("picture_frame", "picture_frame.toml", picture_frame_reference, 1e-8, "R_s(theta), theta to 60 deg"),
+    # The cut's end nodes also carry their share of the curved rims' tractions
+    # (whose y-component vanishes only at phi = 0): an O(h^4) term, measured
+    # 1.0e-5 at h = 0.4 and 6.4e-7 at h = 0.2.  See docs/benchmarks.md.
+    Case("annulus", "annulus.toml", annulus_reference, 2e-6, "graded K(R), Cartesian parametrisation, k_g"),
+    Case("pure_bending", "pure_bending.toml", pure_bending_reference, 2e-5,
+         "P3 discretisation error; rates in tests/test_benchmarks.py"),
+]
+
+
+def check_case(case: Case, comm=MPI.COMM_WORLD, log=lambda m: None):
+    """Run one case; returns a row dict with the worst relative error."""
+    start = time.perf_counter()
+    scene = load(BENCHMARKS / case.scene)
+    sim = Simulation(scene, comm, log)
+    result = sim.run()
+    series = result["series"]
+    worst, worst_row = 0.0, None
+    for k, t in enumerate(series["t"]):
+        if t == 0.0:
+            continue
+        ref = case.reference(scene, t)
+        scale = {name: max(abs(case.reference(scene, s)[name]) for s in series["t"]) or 1.0 for name in ref}
+        for name, expected in ref.items():
+            computed = series[name][k]
+            err = abs(computed - expected) / scale[name]
+            if err >= worst:
+                worst, worst_row = err, (name, t, computed, expected)
+    return {"case": case.name, "note": case.note, "status": result["status"],
+            "quantity": worst_row[0], "t": worst_row[1], "computed": worst_row[2], "reference": worst_row[3],
+            "rel_error": worst, "rtol": case.rtol, "dofs": result["dofs"], "ranks": comm.size,
+            "newton_iterations": result["newton_iterations"], "time_s": time.perf_counter() - start,
+            "passed": result["status"] == "ok" and worst <= case.rtol, "series": series}
+
+
+def run_all(json_path=None, only=None, comm=MPI.COMM_WORLD) -> bool:
+    rows = []
+    say = (lambda m: print(m, flush=True)) if comm.rank == 0 else (lambda m: None)
+    say(f"{'case':15s} {'worst quantity':>14s} {'t':>6s} {'computed':>16s} {'reference':>16s} "
+        f"{'rel. error':>10s} {'rtol':>7s} {'dofs':>6s} {'time s':>7s}")
+    for case in CASES:
+        if only and case.name not in only:
+            continue
+        row = check_case(case, comm)
+        rows.append(row)
+        say(f"{row['case']:15s} {row['quantity']:>14s} {row['t']:6.3f} {row['computed']:16.10g} "
+            f"{row['reference']:16.10g} {row['rel_error']:10.2e} {row['rtol']:7.0e} {row['dofs']:6d} "
+            f"{row['time_s']:7.1f}  {'ok' if row['passed'] else 'FAILED'}")
+    passed = all(r["passed"] for r in rows)
+    say(f"{sum(r['passed'] for r in rows)} passed, {sum(not r['passed'] for r in rows)} failed")
+    if json_path:
+        postprocess.write_json(json_path, {"cases": rows, "ranks": comm.size}, comm)
+    return passed
