@@ -60,6 +60,10 @@ class _Table:
     def get(self, key, kind, default=None, required=False, choices=None, check=None):
         if key not in self.table:
             if required:
+                unused = [k for k in self.table if k not in self.out]
+                close = difflib.get_close_matches(key, unused, n=1)
+                if close:   # a misspelling, rather than a missing key
+                    raise SceneError(self.path, self.name(close[0]), f"unknown key (did you mean {key!r}?)")
                 raise SceneError(self.path, self.name(key), "is required")
             self.out[key] = default
             return default

@@ -1,0 +1,131 @@
+"""Scene validation (one clear error naming file and key, no output) and the CLI."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from mpi4py import MPI
+
+from fenics_fibershell import verify
+from fenics_fibershell.cli import main
+from fenics_fibershell.scene import SceneError, load
+
+comm = MPI.COMM_WORLD
+BIAXIAL = (verify.BENCHMARKS / "biaxial.toml").read_text()
+
+
+def shared_dir(tmp_path):
+    return Path(comm.bcast(str(tmp_path), root=0))
+
+
+def write(tmp_path, text, name="scene.toml"):
+    path = shared_dir(tmp_path) / name
+    if comm.rank == 0:
+        path.write_text(text)
+    comm.barrier()
+    return path
+
+
+BAD = [
+    ("misspelled key", BIAXIAL.replace("eps_L = 10.0", "eps_l = 10.0"), "energy[1].eps_l", "did you mean 'eps_L'"),
+    ("unknown top-level table", BIAXIAL + "\n[solvr]\nsteps = 2\n", "solvr", "did you mean 'solver'"),
+    ("missing required key", BIAXIAL.replace("mu = 1.0\n", ""), "energy[0].mu", "is required"),
+    ("wrong type", BIAXIAL.replace("steps = 4", 'steps = "four"'), "solver.steps", "must be int"),
+    ("negative stiffness", BIAXIAL.replace("eps_a = 2.0", "eps_a = -2.0"), "energy[2].eps_a", "must be >= 0"),
+    ("NaN stiffness", BIAXIAL.replace("eps_L = 10.0", "eps_L = nan"), "energy[1].eps_L", "must be finite"),
+    ("zero-length fibre", BIAXIAL.replace('direction = ["L", "H"]', "direction = [0.0, 0.0]"),
+     "fibres[0].direction", "zero length"),
+    ("unknown fibre family", BIAXIAL.replace('fibres = ["warp", "weft"]\neps_L', 'fibres = ["warp", "wft"]\neps_L'),
+     "energy[1].fibres[1]", "unknown fibre family 'wft'"),
+    ("edge not on the mesh", BIAXIAL.replace('edge = "top"\ntype', 'edge = "upper"\ntype'),
+     "boundary[3].edge", "unknown edge 'upper'"),
+    ("unknown name in expression", BIAXIAL.replace('"(lam_l - 1) * L * t"', '"(lam_x - 1) * L * t"'),
+     "boundary[1].components.x", "unknown name 'lam_x'"),
+    ("missing gmsh script", BIAXIAL.replace('mesh = "rectangle"', 'mesh = "gmsh:nosuchmesh"'),
+     "geometry.mesh", "no gmsh script"),
+    ("not TOML", "title = \n", "", "not valid TOML"),
+]
+
+
+@pytest.mark.parametrize("label,text,key,message", BAD, ids=[b[0] for b in BAD])
+def test_bad_scene_gives_one_clear_error(tmp_path, label, text, key, message):
+    path = write(tmp_path, text)
+    with pytest.raises(SceneError) as err:
+        load(path)
+    assert str(path) in str(err.value) and message in str(err.value)
+    assert err.value.key == key
+
+
+def test_missing_scene_file(tmp_path):
+    with pytest.raises(SceneError, match="no such scene file"):
+        load(shared_dir(tmp_path) / "absent.toml")
+
+
+def test_empty_gmsh_mesh_and_unmatched_edge_names(tmp_path):
+    text = BIAXIAL.replace('mesh = "rectangle"\ncorners = [[0.0, 0.0], [2.0, 1.0]]\ncells = [4, 2]',
+                           'mesh = "gmsh:annulus"\noptions = { h = 0.5 }\nedges = ["left", "right", "bottom", "top"]')
+    from fenics_fibershell.simulation import Simulation
+    with pytest.raises(SceneError, match="geometry.edges: the mesh has no edge"):
+        Simulation(load(write(tmp_path, text)), comm)
+
+
+def test_reaction_output_needs_a_prescribed_component(tmp_path):
+    text = BIAXIAL.replace('name = "F2"\nedge = "top"\ncomponent = "y"', 'name = "F2"\nedge = "top"\ncomponent = "x"')
+    from fenics_fibershell.simulation import Simulation
+    with pytest.raises(SceneError, match=r"output.reaction\[1\]: component x of edge 'top' is not prescribed"):
+        Simulation(load(write(tmp_path, text)), comm)
+
+
+def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
+    path = write(tmp_path, BIAXIAL.replace("eps_a = 2.0", "eps_a = -2.0"))
+    out = shared_dir(tmp_path) / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    if comm.rank == 0:
+        assert "energy[2].eps_a: must be >= 0" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_cli_run_writes_result_fields_and_plot(tmp_path):
+    out = shared_dir(tmp_path) / "out"
+    assert main(["run", str(verify.BENCHMARKS / "biaxial.toml"), "--out", str(out)]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["status"] == "ok" and result["ranks"] == comm.size
+    assert result["scene"]["discretisation"]["penalty"] == 32.0          # defaults filled in
+    assert set(result["timings_s"]) >= {"mesh", "jit", "assembly", "linear_solve", "total"}
+    assert len(result["newton_iterations"]) == 4 and len(result["series"]["F1"]) == 5
+    F1 = verify.biaxial_reference(load(verify.BENCHMARKS / "biaxial.toml"), 1.0)["F1"]
+    assert abs(result["outputs"]["F1"] - F1) / F1 < 1e-8
+    for f in ("load_curves.png", "fields/displacement.pvd", "fields/fibres.pvd"):
+        assert (out / f).is_file(), f
+
+
+def test_cli_solver_failure_exits_1_and_keeps_last_state(tmp_path):
+    """Newton limited to one iteration cannot reach the tolerance: the step cuts
+    run out, the run says so, writes the result of the last converged state, exits 1."""
+    text = BIAXIAL.replace("steps = 4", "steps = 1\nmax_cuts = 2\noptions = { snes_max_it = 1 }")
+    out = shared_dir(tmp_path) / "out"
+    assert main(["run", str(write(tmp_path, text)), "--out", str(out)]) == 1
+    result = json.loads((out / "result.json").read_text())
+    assert result["status"] == "failed" and "after 2 step cuts" in result["message"]
+    assert result["series"]["t"] == [0.0]
+    assert (out / "fields" / "displacement.pvd").is_file()
+
+
+@pytest.mark.serial
+def test_verify_under_mpi_matches_serial(tmp_path):
+    """`mpirun -n 2 fibershell verify` passes and reproduces the serial outputs to 1e-8."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
+    cases = ["--case", "biaxial", "--case", "picture_frame", "--case", "pure_bending"]
+    files = {}
+    for label, prefix in (("serial", []), ("mpi", ["mpirun", "--allow-run-as-root", "--oversubscribe", "-n", "2"])):
+        files[label] = tmp_path / f"{label}.json"
+        cmd = [*prefix, sys.executable, "-m", "fenics_fibershell.cli", "verify", "--json", str(files[label]), *cases]
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+        assert run.returncode == 0, run.stdout + run.stderr
+    serial, mpi = (json.loads(files[k].read_text())["cases"] for k in ("serial", "mpi"))
+    for a, b in zip(serial, mpi):
+        for name, values in a["series"].items():
+            for x, y in zip(values, b["series"][name]):
+                assert abs(x - y) <= 1e-8 * max(1.0, abs(x)), (a["case"], name)
