@@ -76,6 +76,11 @@ class Simulation:
 
     # -- scene -> model ------------------------------------------------------------
     def value(self, v):
+        """UFL value of a scene number or expression.  Numbers become Constants so
+        that terms differing only in parameters (e.g. the same effect on two
+        families at different angles) share one compiled kernel."""
+        if isinstance(v, (int, float)):
+            return compat.constant(self.mesh, float(v))
         return self.expr.ufl(v, self.problem.xi, self.problem.t)
 
     def _direction(self, f):
@@ -86,20 +91,20 @@ class Simulation:
 
     def _effects(self, e):
         kin, fam = self.kin, self.family
-        term = e["term"]
+        term, c = e["term"], self.value
         if term == "matrix":
-            return [energy.matrix(kin, e["mu"], self.value(e["K"]), e["dilatation"])]
+            return [energy.matrix(kin, c(e["mu"]), c(e["K"]), e["dilatation"])]
         if term == "koiter":
-            return [energy.koiter(kin, e["E"], e["nu"], e["thickness"])]
+            return [energy.koiter(kin, c(e["E"]), c(e["nu"]), c(e["thickness"]))]
         if term == "fibre_angle":
             a, b = e["fibres"]
-            return [energy.fibre_angle(kin, fam[a], fam[b], e["eps_a"], f"{a},{b}")]
+            return [energy.fibre_angle(kin, fam[a], fam[b], c(e["eps_a"]), f"{a},{b}")]
         fibres = [(name, kin.fibres[fam[name]]) for name in e["fibres"]]
         if term == "fibre_stretch":
-            return [energy.fibre_stretch(f, e["eps_L"], n, e["compression"]) for n, f in fibres]
+            return [energy.fibre_stretch(f, c(e["eps_L"]), n, e["compression"]) for n, f in fibres]
         if term == "fibre_bending":
-            return [energy.fibre_bending(f, e["mode"], e["beta"], e["measure"], n) for n, f in fibres]
-        return [energy.inextensibility_penalty(f, e["penalty"], n) for n, f in fibres]
+            return [energy.fibre_bending(f, e["mode"], c(e["beta"]), e["measure"], n) for n, f in fibres]
+        return [energy.inextensibility_penalty(f, c(e["penalty"]), n) for n, f in fibres]
 
     def _boundary(self):
         p = self.problem
