@@ -35,10 +35,11 @@ def _consistency(P_weighted, dj, nu):
     return -P_weighted[i, al, be] * dj[i] * nu[al] * nu[be]
 
 
-def interior_edges(effect, kin, u, v, alpha, consistent: bool, dS, h):
+def interior_edges(effect, kin, u, v, variation, alpha, consistent: bool, dS, h):
     """Residual (UFL 1-form in ``v``) of one second-order ``effect`` on interior
-    edges; ``h`` is the cell size (a DG0 function)."""
-    mesh = u.ufl_function_space().mesh
+    edges; ``variation = (state, test)`` for derivatives of the penalty energy,
+    ``h`` the cell size (a DG0 function)."""
+    mesh = variation[0].ufl_domain()
     nu = ufl.FacetNormal(mesh)
     h = avg(h)
     sqrtA = kin.reference.area_ratio
@@ -49,10 +50,10 @@ def interior_edges(effect, kin, u, v, alpha, consistent: bool, dS, h):
     penalty = 0
     for term in effect.penalties:
         penalty += 0.5 * alpha / h * avg(sqrtA * term.stiffness(nu)) * dot(avg(term.director), j) ** 2
-    return form + ufl.derivative(penalty * dS, u, v)
+    return form + ufl.derivative(penalty * dS, *variation)
 
 
-def nitsche_edge(effect, kin, u, v, slope_target, alpha, consistent: bool, ds, h, out_of_plane_only: bool):
+def nitsche_edge(effect, kin, u, v, variation, slope_target, alpha, consistent: bool, ds, h, out_of_plane_only: bool):
     """Residual of ``effect`` on a boundary edge where ``x_,nu`` is prescribed.
 
     ``slope_target`` is the prescribed displacement expression ``u_D`` whose
@@ -60,7 +61,7 @@ def nitsche_edge(effect, kin, u, v, slope_target, alpha, consistent: bool, ds, h
     (with ``out_of_plane_only``) for a symmetry edge, where only ``n . j``
     (``j`` measured against the unrotated slope) is constrained.
     """
-    mesh = u.ufl_function_space().mesh
+    mesh = variation[0].ufl_domain()
     nu = ufl.FacetNormal(mesh)
     sqrtA = kin.reference.area_ratio
     target_slope = grad(slope_target) if slope_target.ufl_domain() is not None else ufl.zero((3, 2))
@@ -74,4 +75,4 @@ def nitsche_edge(effect, kin, u, v, slope_target, alpha, consistent: bool, ds, h
         if out_of_plane_only and term.director is not kin.current.n:
             continue
         penalty += 0.5 * alpha / h * sqrtA * term.stiffness(nu) * dot(term.director, j) ** 2
-    return form + ufl.derivative(penalty * ds, u, v)
+    return form + ufl.derivative(penalty * ds, *variation)

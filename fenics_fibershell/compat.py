@@ -10,9 +10,11 @@ import logging
 import numpy as np
 import ufl
 from mpi4py import MPI
+from petsc4py import PETSc
 
 import dolfinx
 import dolfinx.fem
+import dolfinx.fem.petsc
 import dolfinx.io
 import dolfinx.io.gmshio
 import dolfinx.mesh
@@ -48,6 +50,17 @@ def gmsh_model_to_mesh(model, comm: MPI.Comm, rank: int = 0):
 def vector_space(mesh, degree: int, dim: int = 3):
     """Continuous Lagrange space of ``dim``-vectors of ``degree`` on ``mesh``."""
     return dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree), dim=dim)
+
+
+def shell_space(mesh, degree: int, multipliers: int = 0):
+    """Displacement space (3-vectors, Lagrange ``degree``), or with ``multipliers``
+    continuous scalar fields of ``degree - 1`` the mixed space ``(u, q_1, ...)``."""
+    if not multipliers:
+        return vector_space(mesh, degree)
+    cell = mesh.ufl_cell()
+    elements = [ufl.VectorElement("Lagrange", cell, degree, dim=3)]
+    elements += [ufl.FiniteElement("Lagrange", cell, degree - 1)] * multipliers
+    return dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement(elements))
 
 
 def scalar_space(mesh, degree: int, family: str = "Lagrange"):
@@ -126,9 +139,6 @@ def write_vtk(filename, mesh, functions, time: float = 0.0) -> None:
 
 
 # --- problem assembly --------------------------------------------------------
-import dolfinx.fem.petsc  # noqa: E402
-from petsc4py import PETSc  # noqa: E402
-
 
 def constant(mesh, value: float):
     """A mesh constant (changed in place by ``.value = ...`` between solves)."""
@@ -212,6 +222,27 @@ def assemble_matrix_into(A, forms, bcs):
         A.assemblyBegin(PETSc.Mat.AssemblyType.FLUSH)
         A.assemblyEnd(PETSc.Mat.AssemblyType.FLUSH)
     A.assemble()
+
+
+def petsc_vector(function):
+    """The PETSc vector behind a Function (ghosted)."""
+    return function.vector
+
+
+def assign_vector(function, x) -> None:
+    """Copy PETSc vector ``x`` into ``function`` and update its ghosts."""
+    x.copy(function.vector)
+    function.vector.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+
+
+def fill(function, value: float) -> None:
+    """Set every coefficient of ``function`` to ``value``."""
+    function.x.array[:] = value
+
+
+def collapse_sub(function, k: int):
+    """Sub-function ``k`` of a mixed Function as a Function of its own space."""
+    return function.sub(k).collapse()
 
 
 def set_bc_values(x, bcs):

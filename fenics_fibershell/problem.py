@@ -54,18 +54,28 @@ class ShellProblem:
 
     ``X_map(xi)`` is the reference map; ``degree`` the Lagrange degree (>= 2);
     ``alpha`` the interior-penalty factor; ``consistent=False`` drops the
-    consistency term (the inconsistent penalty-only baseline).
+    consistency term (the inconsistent penalty-only baseline).  ``multipliers``
+    scalar Lagrange-multiplier fields (degree - 1, continuous) join the
+    displacement in a mixed space; they are ``self.q`` (e:constrainedW).
     """
 
     def __init__(self, mesh, facet_tags, edges: dict, X_map, degree=2, quadrature_degree=None,
-                 alpha=None, consistent=True):
+                 alpha=None, consistent=True, multipliers: int = 0):
         if degree < 2:
             raise ValueError("degree must be >= 2: Kirchhoff-Love kinematics need second derivatives")
         self.mesh, self.facet_tags, self.degree = mesh, facet_tags, degree
         self.edges = {name: Edge(name, tag) for name, tag in edges.items()}
-        self.V = compat.vector_space(mesh, degree)
-        self.u = compat.function(self.V, "displacement")
-        self.v, self.du = ufl.TestFunction(self.V), ufl.TrialFunction(self.V)
+        # `state` holds every unknown; `u`, `v` are its displacement part and test
+        # function (the whole of it unless there are multipliers).
+        self.W = compat.shell_space(mesh, degree, multipliers)
+        self.U = self.W.sub(0) if multipliers else self.W
+        self.state = compat.function(self.W, "state")
+        self.test, self.trial = ufl.TestFunction(self.W), ufl.TrialFunction(self.W)
+        if multipliers:
+            parts, tests = ufl.split(self.state), ufl.split(self.test)
+            self.u, self.v, self.q = parts[0], tests[0], list(parts[1:])
+        else:
+            self.u, self.v, self.q = self.state, self.test, []
         self.t = compat.constant(mesh, 0.0)
         self.xi = ufl.SpatialCoordinate(mesh)
         self.X = X_map(self.xi)
@@ -107,20 +117,20 @@ class ShellProblem:
     def prescribe(self, edge: str, component: int, value_expr):
         """``u_component = value_expr`` on ``edge`` (UFL scalar of ``xi`` and ``t``)."""
         e = self.edge(edge)
-        dofs, W = compat.component_dofs(self.V, component, self.facet_tags, e.tag)
+        dofs, W = compat.component_dofs(self.U, component, self.facet_tags, e.tag)
         g = compat.function(W)
-        self.bcs.append(compat.dirichlet_bc(self.V, component, dofs, g))
+        self.bcs.append(compat.dirichlet_bc(self.U, component, dofs, g))
         value_expr = ufl.as_ufl(value_expr)
         if value_expr.ufl_domain() is None:          # a plain number: set once
-            g.x.array[:] = float(value_expr)
+            compat.fill(g, float(value_expr))
         else:
             self._bc_updates.append((g, compat.interpolation_expression(value_expr, W)))
         self.reaction_dofs[(edge, component)] = dofs[0]
 
     def fix_component_everywhere(self, component: int):
         """``u_component = 0`` at every node: in-plane (membrane) problems with ``u_3 = 0``."""
-        dofs, W = compat.all_component_dofs(self.V, component)
-        self.bcs.append(compat.dirichlet_bc(self.V, component, dofs, compat.function(W)))
+        dofs, W = compat.all_component_dofs(self.U, component)
+        self.bcs.append(compat.dirichlet_bc(self.U, component, dofs, compat.function(W)))
 
     def clamp(self, edge: str, u_D):
         """Clamped edge: ``u = u_D`` (a UFL 3-vector of ``xi`` and ``t``) and the
@@ -151,7 +161,7 @@ class ShellProblem:
         nu = ufl.FacetNormal(self.mesh)
         nu_cur = self.kin.current.a_con * nu
         nu_cur = nu_cur / ufl.sqrt(ufl.dot(nu_cur, nu_cur))
-        d_director = ufl.derivative(director, self.u, self.v)
+        d_director = ufl.derivative(director, self.state, self.test)
         self.external.append(-M * ufl.dot(nu_cur, d_director) * self.reference_edge_length()
                              * self.ds(self.edge(edge).tag))
 
@@ -167,12 +177,13 @@ class ShellProblem:
     # -- forms ---------------------------------------------------------------
     def effect_residual(self, effect):
         """Residual 1-form of one effect: cell part plus, if it sees ``x_,ab``, its edge terms."""
-        kin, u, v = self.kin, self.u, self.v
-        form = ufl.derivative(effect.W * kin.reference.area_ratio * self.dx, u, v)
+        kin, variation = self.kin, (self.state, self.test)
+        form = ufl.derivative(effect.W * kin.reference.area_ratio * self.dx, *variation)
         if effect.second_order:
-            form += c1.interior_edges(effect, kin, u, v, self.alpha, self.consistent, self.dS, self.h)
+            form += c1.interior_edges(effect, kin, self.u, self.v, variation, self.alpha, self.consistent,
+                                      self.dS, self.h)
             for edge, u_D, out_of_plane_only in self.slope_edges:
-                form += c1.nitsche_edge(effect, kin, u, v, u_D, self.alpha, self.consistent,
+                form += c1.nitsche_edge(effect, kin, self.u, self.v, variation, u_D, self.alpha, self.consistent,
                                         self.ds(edge.tag), self.h, out_of_plane_only)
         return form
 
@@ -185,7 +196,7 @@ class ShellProblem:
         for name, F in pairs:
             start = time.perf_counter()
             self.residual_forms.append(compat.compile_form(F, jit_params))
-            self.jacobian_forms.append(compat.compile_form(ufl.derivative(F, self.u, self.du), jit_params))
+            self.jacobian_forms.append(compat.compile_form(ufl.derivative(F, self.state, self.trial), jit_params))
             self.timings.jit_per_form[name] = time.perf_counter() - start
         self.timings.jit = sum(self.timings.jit_per_form.values())
         # Interior-facet forms have the widest sparsity: cell and boundary couplings are inside it.
@@ -196,15 +207,19 @@ class ShellProblem:
 
     @property
     def num_dofs(self) -> int:
-        index_map = self.V.dofmap.index_map
-        return index_map.size_global * self.V.dofmap.index_map_bs
+        """Global number of unknowns (displacement and multipliers)."""
+        index_map = self.W.dofmap.index_map
+        return index_map.size_global * self.W.dofmap.index_map_bs
+
+    def displacement(self):
+        """The displacement as a Function of its own space (for output)."""
+        return compat.collapse_sub(self.state, 0) if self.q else self.state
 
     # -- SNES callbacks ----------------------------------------------------------
     def _F(self, snes, x, b):
         start = time.perf_counter()
         x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-        x.copy(self.u.vector)
-        self.u.vector.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        compat.assign_vector(self.state, x)
         compat.assemble_vector_into(b, self.residual_forms)
         compat.set_bc_residual(b, self.bcs, x)
         self.timings.assembly += time.perf_counter() - start
@@ -218,7 +233,7 @@ class ShellProblem:
         """Resultant internal force on each constrained (edge, component), from the
         assembled residual without boundary conditions (sum of nodal forces)."""
         compat.assemble_vector_into(self.b, self.residual_forms)
-        owned = self.V.dofmap.index_map.size_local * self.V.dofmap.index_map_bs
+        owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
         values = self.b.array_r
         out = {}
         for key, dofs in self.reaction_dofs.items():
@@ -256,7 +271,7 @@ class LoadStepper:
         self.snes.setFromOptions()
         self.snes.setFunction(problem._F, problem.b)
         self.snes.setJacobian(problem._J, problem.A)
-        self.x = problem.u.vector.copy()
+        self.x = compat.petsc_vector(problem.state).copy()
         self.history = []   # one dict per converged step
 
     def _solve_at(self, t, guess) -> tuple[bool, int]:
@@ -272,8 +287,7 @@ class LoadStepper:
         finite = np.isfinite(self.snes.getFunctionNorm())
         ok = reason > 0 and finite
         if ok:
-            self.x.copy(p.u.vector)
-            p.u.vector.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+            compat.assign_vector(p.state, self.x)
         return ok, its
 
     def run(self, on_step=None):
@@ -282,7 +296,7 @@ class LoadStepper:
         Raises :class:`StepFailed` (the last converged state stays in ``u``)."""
         p = self.problem
         t, dt, cuts = 0.0, 1.0 / self.steps, 0
-        saved = p.u.vector.copy()
+        saved = compat.petsc_vector(p.state).copy()
         previous, t_previous = None, None     # the converged state before `saved`
         guess = saved.duplicate()
         while t < 1.0 - 1e-12:
@@ -293,8 +307,7 @@ class LoadStepper:
                 guess.axpy((target - t) / (t - t_previous), saved - previous)
             ok, its = self._solve_at(target, guess)
             if not ok:
-                saved.copy(p.u.vector)           # the SNES callbacks wrote its iterates into u
-                p.u.vector.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+                compat.assign_vector(p.state, saved)   # the SNES callbacks wrote their iterates into it
                 p.t.value = t
                 cuts += 1
                 if cuts > self.max_cuts:
@@ -310,7 +323,7 @@ class LoadStepper:
             t_previous, t, cuts = t, target, 0
             if its <= self.easy_iterations:     # grow a cut step back towards 1/steps
                 dt = min(2 * dt, 1.0 / self.steps)
-            p.u.vector.copy(saved)
+            compat.petsc_vector(p.state).copy(saved)
             self.history.append({"t": t, "newton_iterations": its})
             self.log(f"  t = {t:.6g}: converged in {its} Newton iterations "
                      f"(|F| = {self.snes.getFunctionNorm():.2e})")

@@ -165,10 +165,10 @@ ENERGY_TERMS = {
     "fibre_bending": {"fibres": "families", "mode": ("normal", "geodesic", "torsion"),
                       "measure": ("absolute", "stretch_excluded", "nominal"), "beta": "stiffness"},
     "koiter": {"E": "stiffness", "nu": "ratio", "thickness": "length"},
-    "inextensible": {"fibres": "families", "method": ("penalty",), "penalty": "stiffness"},
+    "inextensible": {"fibres": "families", "method": ("multiplier", "penalty"), "penalty": "stiffness"},
 }
 ENERGY_DEFAULTS = {"K": 0.0, "dilatation": "quadratic", "compression": True, "measure": "nominal",
-                   "method": "penalty"}
+                   "method": "multiplier", "penalty": 0.0}
 BOUNDARY_TYPES = ("displacement", "clamped", "symmetry", "traction", "moment")
 
 
@@ -296,6 +296,8 @@ def load(path) -> Scene:
                 e.get(key, bool, default=ENERGY_DEFAULTS[key])
             else:
                 e.get(key, str, default=ENERGY_DEFAULTS.get(key), required=required, choices=spec)
+        if term == "inextensible" and eo["method"] == "penalty" and eo["penalty"] <= 0.0:
+            raise SceneError(path, f"energy[{k}].penalty", "method 'penalty' needs penalty > 0")
         e.finish()
         out["energy"].append(eo)
 

@@ -62,9 +62,14 @@ class Simulation:
         mesh_time = time.perf_counter() - start
         d = scene["discretisation"]
         self.expr = Expressions(scene.path, scene["parameters"])
+        # one Lagrange multiplier field per family constrained by `method = "multiplier"`
+        self.multiplier = {name: k for k, name in enumerate(
+            name for e in scene["energy"] if e["term"] == "inextensible" and e["method"] == "multiplier"
+            for name in e["fibres"])}
         p = self.problem = ShellProblem(self.mesh, self.facet_tags, self.edges, reference_map(scene, self.expr),
                                         degree=d["degree"], quadrature_degree=d["quadrature_degree"],
-                                        alpha=d["penalty"], consistent=d["consistent"])
+                                        alpha=d["penalty"], consistent=d["consistent"],
+                                        multipliers=len(self.multiplier))
         p.timings.mesh = mesh_time
         self.family = {f["name"]: k for k, f in enumerate(scene["fibres"])}
         self.kin = p.kinematics([self._direction(f) for f in scene["fibres"]])
@@ -104,6 +109,8 @@ class Simulation:
             return [energy.fibre_stretch(f, c(e["eps_L"]), n, e["compression"]) for n, f in fibres]
         if term == "fibre_bending":
             return [energy.fibre_bending(f, e["mode"], c(e["beta"]), e["measure"], n) for n, f in fibres]
+        if e["method"] == "multiplier":
+            return [energy.inextensibility_multiplier(f, self.problem.q[self.multiplier[n]], n) for n, f in fibres]
         return [energy.inextensibility_penalty(f, c(e["penalty"]), n) for n, f in fibres]
 
     def _boundary(self):
@@ -227,7 +234,7 @@ class Simulation:
             fn = compat.function(S, name)
             compat.interpolate_expression(fn, e)
             out.append(fn)
-        return [p.u], out
+        return [p.displacement()], out
 
 
 def plot_load_curves(result, path):

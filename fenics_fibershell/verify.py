@@ -70,6 +70,21 @@ def uniaxial_reference(scene, t):
     return {"F1": biaxial_forces(p, lam_l, lam_h, mu, eps_L, eps_a)[0], "top_uy": (lam_h - 1) * p["H"]}
 
 
+def inextensible_reference(scene, t):
+    """Inextensible fibres, top edge free: lam_h from l^2 + h^2 = D^2, F1 from the
+    remark after (e:eg4_sol) (the fibre tension (e:eg4_q) eliminated)."""
+    p = scene["parameters"]
+    L, H = p["L"], p["H"]
+    D2 = L * L + H * H
+    mu, eps_a = _energy(scene, "matrix")["mu"], _energy(scene, "fibre_angle")["eps_a"]
+    lam_l = 1 + (p["lam_l"] - 1) * t
+    lam_h = math.sqrt(D2 / H ** 2 - lam_l ** 2 * L ** 2 / H ** 2)
+    l, h, J = lam_l * L, lam_h * H, lam_l * lam_h
+    dg = (l * l - h * h) / D2 - (L * L - H * H) / D2
+    F1 = h / J * (mu * (lam_l ** 2 - 1) - l * l / (h * h) * mu * (lam_h ** 2 - 1) + 2 * eps_a * l * l / D2 * dg)
+    return {"F1": F1, "top_uy": h - H}
+
+
 def picture_frame_reference(scene, t):
     """Edge force R_s (cos phi, sin phi) on the top edge, R_s = 1/2 eps_a sin(theta) L0."""
     p = scene["parameters"]
@@ -118,6 +133,7 @@ class Case:
 CASES = [
     Case("biaxial", "biaxial.toml", biaxial_reference, 1e-8, "reaction forces (e:eg4_sol)"),
     Case("uniaxial", "uniaxial.toml", uniaxial_reference, 1e-8, "free horizontal edges, F2 = 0"),
+    Case("inextensible", "inextensible.toml", inextensible_reference, 1e-8, "Lagrange multipliers (e:constrainedW)"),
     Case("picture_frame", "picture_frame.toml", picture_frame_reference, 1e-8, "R_s(theta), theta to 60 deg"),
     # The cut's end nodes also carry their share of the curved rims' tractions
     # (whose y-component vanishes only at phi = 0): an O(h^4) term, measured
