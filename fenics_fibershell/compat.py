@@ -68,6 +68,11 @@ def scalar_space(mesh, degree: int, family: str = "Lagrange"):
     return dolfinx.fem.FunctionSpace(mesh, (family, degree))
 
 
+def dof_coordinates(function):
+    """Parameter coordinates ``(n, 2)`` of the nodes of a (vector) Lagrange function."""
+    return function.function_space.tabulate_dof_coordinates()[:, :2]
+
+
 def cell_size(mesh):
     """Cell diameters (parameter space) as a DG0 function: ``ufl.CellDiameter``
     is only implemented for affine cells in this UFL, and gmsh meshes are curved."""

@@ -24,7 +24,7 @@ def scene_variant(tmp_path, name, **replacements):
     """Copy a benchmark scene with some lines replaced (regex -> text)."""
     text = (verify.BENCHMARKS / name).read_text()
     for pattern, new in replacements.items():
-        text, n = re.subn(pattern, new, text, flags=re.M)
+        text, n = re.subn(pattern, new.replace("\\", "\\\\"), text, flags=re.M)
         assert n == 1, pattern
     path = tmp_path / f"{comm.rank}-{name}"
     path.write_text(text)
@@ -58,3 +58,47 @@ def test_nominal_geodesic_measure_breaks_the_homogeneous_annulus(tmp_path):
     homogeneous = verify.annulus_reference(scene, 1.0)["cut_force_y"]
     assert result["status"] == "ok"
     assert abs(computed - homogeneous) / abs(homogeneous) > 1e-3
+
+
+def centre_deflection(sim):
+    """u_3 at the plate centre (a mesh vertex), from the owning rank."""
+    import numpy as np
+    from fenics_fibershell import compat
+    u = sim.problem.displacement()
+    xi = compat.dof_coordinates(u)
+    at_centre = np.isclose(xi[:, 0], 0.5) & np.isclose(xi[:, 1], 0.5)
+    local = u.x.array.reshape(-1, 3)[: len(xi)][at_centre, 2]
+    values = comm.allgather(local.tolist())
+    return next(v[0] for v in values if v)
+
+
+@pytest.mark.parametrize("load_line", ['pressure = "q*t"', 'body_force = [0.0, 0.0, "q*t"]'])
+def test_clamped_plate_under_pressure_and_body_force(tmp_path, load_line):
+    """Koiter energy, clamped (Nitsche) edges, follower pressure and dead body
+    force against w = 0.00126532 q a^4 / D; measured 0.64% low on 8x8 P3
+    (7.5% on 4x4, 0.04% on 16x16: order about 3.5)."""
+    path = scene_variant(tmp_path, "clamped_plate.toml", **{r'^pressure = "q\*t"$': load_line})
+    scene = load(path)
+    sim = Simulation(scene, comm)
+    assert sim.run()["status"] == "ok"
+    D = 1.0 * 0.01 ** 3 / (12 * (1 - 0.3 ** 2))
+    exact = 0.00126532 * scene["parameters"]["q"] / D
+    assert abs(centre_deflection(sim) - exact) / exact < 0.01
+
+
+def test_dead_edge_traction_reproduces_the_biaxial_state(tmp_path):
+    """The biaxial scene with the right edge loaded by the dead traction F1/H
+    (per reference length) instead of its displacement ends in the same state."""
+    scene = load(verify.BENCHMARKS / "biaxial.toml")
+    p = scene["parameters"]
+    F1 = verify.biaxial_reference(scene, 1.0)["F1"]
+    path = scene_variant(tmp_path, "biaxial.toml", **{
+        r'^edge = "right"\ntype = "displacement"\ncomponents = \{ x = "\(lam_l - 1\) \* L \* t" \}$':
+            f'edge = "right"\ntype = "traction"\nvalue = ["{F1 / p["H"]!r}*t", 0.0, 0.0]',
+        r'^name = "F1"\nedge = "right"\ncomponent = "x"$': 'name = "F1"\nedge = "left"\ncomponent = "x"',
+        r'^\[\[output.reaction\]\]\nname = "F2"': '[[output.edge_average]]\nname = "right_ux"\nedge = "right"\n'
+                                                  'component = "x"\n\n[[output.reaction]]\nname = "F2"'})
+    result = Simulation(load(path), comm).run()
+    assert result["status"] == "ok"
+    assert abs(result["outputs"]["right_ux"] - (p["lam_l"] - 1) * p["L"]) < 1e-9
+    assert abs(result["outputs"]["F1"] + F1) / F1 < 1e-9          # the left edge holds it back
