@@ -3,12 +3,16 @@
 PYTHON  := .venv/bin/python
 STAMP   := .venv/.fibershell-installed
 MPIRUN  := mpirun --allow-run-as-root --oversubscribe -n 2
-DEMO_OUT ?= results/expanding_circle
+DEMO_OUT ?= results/inplane_bending_strip
 
-.PHONY: demo test test-serial test-mpi install clean
+.PHONY: demo demo-kinematics test test-serial test-mpi install clean
 
+# The flagship: in-plane fibre bending of a strip (demos/inplane_bending_strip.py).
 demo: $(STAMP)
-	$(PYTHON) demos/expanding_circle.py --out $(DEMO_OUT)
+	$(PYTHON) demos/inplane_bending_strip.py --out $(DEMO_OUT)
+
+demo-kinematics: $(STAMP)
+	$(PYTHON) demos/expanding_circle.py --out results/expanding_circle
 
 test: test-mpi test-serial
 

@@ -102,3 +102,20 @@ def test_dead_edge_traction_reproduces_the_biaxial_state(tmp_path):
     assert result["status"] == "ok"
     assert abs(result["outputs"]["right_ux"] - (p["lam_l"] - 1) * p["L"]) < 1e-9
     assert abs(result["outputs"]["F1"] + F1) / F1 < 1e-9          # the left edge holds it back
+
+
+def test_inplane_bending_strip_matches_the_beam_limit():
+    """In-plane couple on the fibre director and geodesic bending with a clamped
+    (Nitsche) edge: the small-load tip deflection against Euler-Bernoulli with
+    EI = 2 mu W^3/12 + beta_g W, within 1% (measured +0.26%; the rest is the
+    second-gradient boundary layers the beam lacks)."""
+    scene = load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml")
+    result = Simulation(scene, comm).run()
+    p, mu, beta = scene["parameters"], 1.0, 1e-3
+    EI = 2 * mu * p["W"] ** 3 / 12 + beta * p["W"]
+    beam = p["M"] * p["W"] * p["Lx"] ** 2 / (2 * EI)
+    assert result["status"] == "ok"
+    assert abs(result["outputs"]["tip_uy"] / beam - 1) < 0.01
+    # linear regime: the load curve is straight through the origin to 1e-4
+    t, u = result["series"]["t"], result["series"]["tip_uy"]
+    assert max(abs(ui - ti * u[-1]) for ti, ui in zip(t, u)) < 1e-4 * abs(u[-1])

@@ -40,6 +40,18 @@ def test_demo_serial_and_mpi_agree_with_closed_forms(tmp_path):
         assert (tmp_path / "mpi" / f).is_file()
 
 
+@pytest.mark.serial
+def test_flagship_demo_under_mpi(tmp_path):
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
+    cmd = [*MPIRUN, sys.executable, str(ROOT / "demos" / "inplane_bending_strip.py"), "--out", str(tmp_path / "o"),
+           "--betas", "1e-3"]
+    run = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+    assert run.returncode == 0, run.stdout + run.stderr
+    sweep = json.loads((tmp_path / "o" / "strip.json").read_text())["sweep"]
+    assert abs(sweep[0]["tip_uy"] / sweep[0]["beam"] - 1) < 0.01
+    assert (tmp_path / "o" / "strip.png").is_file()
+
+
 def shared(tmp_path):
     """Rank 0's tmp_path on every rank: an output directory is one place for all ranks."""
     return Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))
