@@ -31,6 +31,11 @@ i, = ufl.indices(1)
 al, be = ufl.indices(2)
 
 
+def double_force(effect, kin):
+    """``P = dW/dx_,ab``: the effect's closed form, or UFL's derivative."""
+    return effect.P if effect.P is not None else ufl.diff(effect.W, kin.G)
+
+
 def _consistency(P_weighted, dj, nu):
     return -P_weighted[i, al, be] * dj[i] * nu[al] * nu[be]
 
@@ -46,7 +51,7 @@ def interior_edges(effect, kin, u, v, variation, alpha, consistent: bool, dS, h)
     j, dj = jump(grad(u), nu), jump(grad(v), nu)
     form = 0
     if consistent:
-        form += _consistency(avg(sqrtA * ufl.diff(effect.W, kin.G)), dj, nu("+")) * dS
+        form += _consistency(avg(sqrtA * double_force(effect, kin)), dj, nu("+")) * dS
     penalty = 0
     for term in effect.penalties:
         penalty += 0.5 * alpha / h * avg(sqrtA * term.stiffness(nu)) * dot(avg(term.director), j) ** 2
@@ -69,7 +74,7 @@ def nitsche_edge(effect, kin, u, v, variation, slope_target, alpha, consistent: 
     dj = grad(v) * nu
     form = 0
     if consistent:
-        form += _consistency(sqrtA * ufl.diff(effect.W, kin.G), dj, nu) * ds
+        form += _consistency(sqrtA * double_force(effect, kin), dj, nu) * ds
     penalty = 0
     for term in effect.penalties:
         if out_of_plane_only and term.director is not kin.current.n:

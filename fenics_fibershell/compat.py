@@ -195,6 +195,11 @@ def compile_form(ufl_form, jit_params=None):
     return dolfinx.fem.form(ufl_form, jit_params=jit_params or {})
 
 
+def has_interior_facet_integrals(form) -> bool:
+    """Does a compiled form integrate over interior facets (the C0-IP edge terms)?"""
+    return len(form.integral_ids(dolfinx.fem.IntegralType.interior_facet)) > 0
+
+
 def create_matrix(form):
     return dolfinx.fem.petsc.create_matrix(form)
 

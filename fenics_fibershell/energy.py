@@ -37,10 +37,16 @@ class PenaltyTerm:
 
 @dataclass
 class Effect:
-    """A named energy density and its interior-penalty data (empty if first-order)."""
+    """A named energy density and its interior-penalty data (empty if first-order).
+
+    ``P``, if given, is ``dW/dx_,ab`` in closed form (shape (3, 2, 2)); else the
+    interior penalty takes ``ufl.diff(W, kin.G)``.  The closed form keeps the
+    edge kernels, and so the compile time, much smaller.
+    """
     name: str
     W: object
     penalties: list = field(default_factory=list)
+    P: object = None
 
     @property
     def second_order(self) -> bool:
@@ -87,15 +93,22 @@ def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Eff
         raise ValueError(f"fibre_bending: mode {mode!r} / measure {measure!r} not in {MODES} / {MEASURES}")
     m = fibre.curvature_change(mode, measure)
     L, c0 = fibre.reference.L_alpha, fibre.reference.c_alpha
-    # m is affine in x_,ab with coefficient director (x) T^ab, T = l l (normal,
-    # geodesic) or sym(l c) (torsion); the penalty uses T in the reference state.
+    # m is affine in x_,ab: dm/dx_,ab = director (x) T^ab, with T = lam^p l l
+    # (normal: kappa_n = n . x_,ab l^a l^b; geodesic: kappa_g = c . x_,ab l^a l^b + ...)
+    # or lam^p l c (torsion), p = 0, 1, 2 for absolute, stretch-excluded, nominal;
+    # the nominal T_g has c0 L.  The penalty takes T in the reference state.
+    power = MEASURES.index(measure)
+    l = fibre.l_alpha
     if mode == "torsion":
-        director, T = fibre.surface.n, lambda nu: dot(L, nu) * dot(c0, nu)
+        director, T_ref = fibre.surface.n, lambda nu: dot(L, nu) * dot(c0, nu)
+        T = ufl.outer(c0, L) if measure == "nominal" else fibre.lam ** power * ufl.outer(l, fibre.c_alpha)
     else:
         director = fibre.surface.n if mode == "normal" else fibre.c
-        T = lambda nu: dot(L, nu) ** 2
+        T_ref = lambda nu: dot(L, nu) ** 2
+        T = fibre.lam ** power * ufl.outer(l, l)
     return Effect(f"fibre_{mode}[{name}]", 0.5 * beta * m ** 2,
-                  [PenaltyTerm(director, lambda nu: beta * T(nu) ** 2)])
+                  [PenaltyTerm(director, lambda nu: beta * T_ref(nu) ** 2)],
+                  P=beta * m * ufl.outer(director, T))
 
 
 def koiter(kin: Kinematics, E, nu, thickness) -> Effect:

@@ -129,3 +129,21 @@ def test_verify_under_mpi_matches_serial(tmp_path):
         for name, values in a["series"].items():
             for x, y in zip(values, b["series"][name]):
                 assert abs(x - y) <= 1e-8 * max(1.0, abs(x)), (a["case"], name)
+
+
+def test_only_the_named_effects_are_built_and_compiled():
+    """A membrane scene builds no bending forms and no edge (C0-IP) integrals at
+    all; naming in-plane bending adds exactly its own form pair."""
+    from fenics_fibershell import compat
+    from fenics_fibershell.simulation import Simulation
+    sim = Simulation(load(verify.BENCHMARKS / "biaxial.toml"), comm, log=lambda m: None)
+    sim.run()
+    names = list(sim.problem.timings.jit_per_form)
+    assert names == ["matrix", "fibre_stretch[warp]", "fibre_stretch[weft]", "fibre_angle[warp,weft]"]
+    assert not any(compat.has_interior_facet_integrals(f)
+                   for f in sim.problem.residual_forms + sim.problem.jacobian_forms)
+    strip = Simulation(load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml"), comm, log=lambda m: None)
+    strip.problem.compile()
+    assert list(strip.problem.timings.jit_per_form) == ["matrix", "fibre_geodesic[warp]", "loads"]
+    with_edges = [compat.has_interior_facet_integrals(f) for f in strip.problem.jacobian_forms]
+    assert with_edges == [False, True, False]
