@@ -35,7 +35,7 @@ DEFAULT_SNES_OPTIONS = {
 
 @dataclass
 class Edge:
-    """A named boundary edge: its facet tag and the reference length element."""
+    """A named boundary edge and its facet tag."""
     name: str
     tag: int
 

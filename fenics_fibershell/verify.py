@@ -151,12 +151,12 @@ def check_case(case: Case, comm=MPI.COMM_WORLD, log=lambda m: None):
     sim = Simulation(scene, comm, log)
     result = sim.run()
     series = result["series"]
+    references = [case.reference(scene, t) for t in series["t"]]
+    scale = {name: max(abs(r[name]) for r in references) or 1.0 for name in references[0]}
     worst, worst_row = 0.0, None
-    for k, t in enumerate(series["t"]):
+    for k, (t, ref) in enumerate(zip(series["t"], references)):
         if t == 0.0:
             continue
-        ref = case.reference(scene, t)
-        scale = {name: max(abs(case.reference(scene, s)[name]) for s in series["t"]) or 1.0 for name in ref}
         for name, expected in ref.items():
             computed = series[name][k]
             err = abs(computed - expected) / scale[name]
