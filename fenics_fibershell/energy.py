@@ -47,6 +47,13 @@ class Effect:
     W: object
     penalties: list = field(default_factory=list)
     P: object = None
+    # Work-conjugate stresses (contravariant 2x2, per reference area):
+    # dW = 1/2 tau : da + M0 : db + Mbar0 : dbbar_i (e:Giie); None where this
+    # term has no closed form here (non-nominal bending measures).
+    tau: object = None
+    M0: object = None
+    Mbar0: object = None
+    fibre: object = None               # the family whose bbar_ab Mbar0 pairs with
 
     @property
     def second_order(self) -> bool:
@@ -61,7 +68,9 @@ def matrix(kin: Kinematics, mu, K, dilatation: str = "quadratic") -> Effect:
     """
     J = kin.J
     U = {"quadratic": 0.5 * K * (J - 1) ** 2, "none": 0.0}[dilatation]
-    return Effect("matrix", U + 0.5 * mu * (kin.I1 - 2 - 2 * ln(J)))
+    dU = {"quadratic": K * (J - 1), "none": 0.0}[dilatation]
+    tau = J * dU * kin.current.a_AB + mu * (kin.reference.a_AB - kin.current.a_AB)   # (e:eg_tauab_W1)
+    return Effect("matrix", U + 0.5 * mu * (kin.I1 - 2 - 2 * ln(J)), tau=tau)
 
 
 def fibre_stretch(fibre: Fibre, eps_L, name: str, compression: bool = True) -> Effect:
@@ -71,14 +80,18 @@ def fibre_stretch(fibre: Fibre, eps_L, name: str, compression: bool = True) -> E
     buckle rather than carry compression; the energy is then only C^1).
     """
     W = eps_L / 8 * (fibre.Lambda - 1) ** 2
+    tension = eps_L / 2 * (fibre.Lambda - 1)
     if not compression:
         W = conditional(lt(fibre.Lambda, 1.0), 0.0, W)
-    return Effect(f"fibre_stretch[{name}]", W)
+        tension = conditional(lt(fibre.Lambda, 1.0), 0.0, tension)
+    return Effect(f"fibre_stretch[{name}]", W, tau=tension * ufl.outer(fibre.L_alpha, fibre.L_alpha))
 
 
 def fibre_angle(kin: Kinematics, k: int, m: int, eps_a, name: str) -> Effect:
     """Angle linkage of families k, m: ``eps_a/4 (gamma_km - gamma^0_km)^2`` (e:eg_W1)."""
-    return Effect(f"fibre_angle[{name}]", eps_a / 4 * (kin.gamma(k, m) - kin.gamma0(k, m)) ** 2)
+    dgamma = kin.gamma(k, m) - kin.gamma0(k, m)
+    tau = eps_a * dgamma * ufl.sym(ufl.outer(kin.fibres[k].L_alpha, kin.fibres[m].L_alpha))
+    return Effect(f"fibre_angle[{name}]", eps_a / 4 * dgamma ** 2, tau=tau)
 
 
 def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Effect:
@@ -106,9 +119,14 @@ def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Eff
         director = fibre.surface.n if mode == "normal" else fibre.c
         T_ref = lambda nu: dot(L, nu) ** 2
         T = fibre.lam ** power * ufl.outer(l, l)
+    # Nominal measures are linear in b (or bbar) alone: M = beta m dm/db (e:eg_tauab_W1).
+    couple = {}
+    if measure == "nominal":
+        pair = ufl.sym(ufl.outer(c0, L)) if mode == "torsion" else ufl.outer(L, L)
+        couple = {"tau": 0 * pair, ("Mbar0" if mode == "geodesic" else "M0"): beta * m * pair}
     return Effect(f"fibre_{mode}[{name}]", 0.5 * beta * m ** 2,
                   [PenaltyTerm(director, lambda nu: beta * T_ref(nu) ** 2)],
-                  P=beta * m * ufl.outer(director, T))
+                  P=beta * m * ufl.outer(director, T), fibre=fibre, **couple)
 
 
 def koiter(kin: Kinematics, E, nu, thickness) -> Effect:
@@ -127,15 +145,22 @@ def koiter(kin: Kinematics, E, nu, thickness) -> Effect:
     membrane = E * thickness / (1 - nu ** 2)
     bending = E * thickness ** 3 / (12 * (1 - nu ** 2))
     W = 0.5 * membrane * HH(kin.E_ab) + 0.5 * bending * HH(kin.K_ab)
-    return Effect("koiter", W, [PenaltyTerm(kin.current.n, lambda n_: bending * dot(n_, A * n_) ** 2)])
+
+    def H_contract(S):  # H^abcd S_cd
+        return nu * ufl.tr(A * S) * A + (1 - nu) * A * S * A
+
+    return Effect("koiter", W, [PenaltyTerm(kin.current.n, lambda n_: bending * dot(n_, A * n_) ** 2)],
+                  tau=membrane * H_contract(kin.E_ab), M0=bending * H_contract(kin.K_ab))
 
 
 def inextensibility_penalty(fibre: Fibre, penalty, name: str) -> Effect:
     """Inextensibility ``g = Lambda - 1 = 0`` by a penalty ``penalty/2 g^2``."""
-    return Effect(f"inextensible[{name}]", 0.5 * penalty * (fibre.Lambda - 1) ** 2)
+    return Effect(f"inextensible[{name}]", 0.5 * penalty * (fibre.Lambda - 1) ** 2,
+                  tau=2 * penalty * (fibre.Lambda - 1) * ufl.outer(fibre.L_alpha, fibre.L_alpha))
 
 
 def inextensibility_multiplier(fibre: Fibre, q, name: str) -> Effect:
     """Inextensibility by a Lagrange multiplier ``q g`` (e:constrainedW);
     ``q`` is the multiplier field (force/length), ``g = Lambda - 1``."""
-    return Effect(f"inextensible[{name}]", q * (fibre.Lambda - 1))
+    return Effect(f"inextensible[{name}]", q * (fibre.Lambda - 1),
+                  tau=2 * q * ufl.outer(fibre.L_alpha, fibre.L_alpha))   # (e:constrainedW_stress)

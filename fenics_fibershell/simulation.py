@@ -219,7 +219,9 @@ class Simulation:
         }
 
     def fields(self):
-        """Functions to write: displacement; per family stretch and curvatures; shear angle."""
+        """``(vector fields, scalar fields)`` to write: the displacement; per family
+        stretch and curvatures; the shear angle; and, where every effect has them in
+        closed form, the stress and couple components tau^ab, M0^ab, Mbar0_i^ab."""
         p, kin = self.problem, self.kin
         scalars = {}
         for name, k in self.family.items():
@@ -228,6 +230,21 @@ class Simulation:
                             f"kappa_g[{name}]": f.kappa_g, f"tau_g[{name}]": f.tau_g})
         if len(self.family) >= 2:
             scalars["shear_angle"] = kin.shear_angle(0, 1)
+        if all(e.tau is not None for e in p.effects):
+            tensors = {"tau": sum(e.tau for e in p.effects)}
+            couples = [e.M0 for e in p.effects if e.M0 is not None]
+            if couples:
+                tensors["M0"] = sum(couples)
+            for name, k in self.family.items():
+                in_plane = [e.Mbar0 for e in p.effects if e.Mbar0 is not None and e.fibre is kin.fibres[k]]
+                if in_plane:
+                    tensors[f"Mbar0[{name}]"] = sum(in_plane)
+            for label, T in tensors.items():
+                base, _, fam = label.partition("[")
+                for a, b in ((0, 0), (0, 1), (1, 1)):
+                    scalars[f"{base}^{a + 1}{b + 1}" + (f"[{fam}" if fam else "")] = T[a, b]
+        else:
+            self.log("  (stress and couple fields need closed forms: non-nominal bending measures have none yet)")
         S = compat.scalar_space(self.mesh, p.degree)
         out = []
         for name, e in scalars.items():

@@ -31,3 +31,47 @@ def test_closed_form_double_force(setting, check, mode, measure):
     sym = lambda P: 0.5 * (P + P.transpose(0, 1, 3, 2))      # only sym(P) meets nu (x) nu
     check(f"P ({mode}, {measure})", sym(v["P"]), sym(v["dW/dG"]), rtol=1e-12)
     assert postprocess.global_max(comm, np.abs(v["P"])) > 1e-3
+
+
+def internal_virtual_work(effect, kin, state, test):
+    """1/2 tau : da + M0 : db + Mbar0 : dbbar (e:Giie) with the effect's closed forms."""
+    d = lambda q: ufl.derivative(q, state, test)
+    work = 0.5 * ufl.inner(effect.tau, d(kin.current.a_ab))
+    if effect.M0 is not None:
+        work += ufl.inner(effect.M0, d(kin.current.b_ab))
+    if effect.Mbar0 is not None:
+        work += ufl.inner(effect.Mbar0, d(effect.fibre.bbar_ab))
+    return work
+
+
+def test_stresses_and_couples_are_work_conjugate():
+    """For every term with closed-form tau, M0, Mbar0 (nominal measures):
+    int (1/2 tau:da + M0:db + Mbar0:dbbar) dA equals the assembled dW, at a
+    curved, deformed state with two curved families."""
+    from fenics_fibershell import compat
+    mesh = geometry.rectangle(comm, (-1.0, 0.0), (1.0, 1.5), (3, 3))
+    V = compat.vector_space(mesh, 2)
+    u = compat.function(V)
+    u.interpolate(lambda x: np.vstack([0.1 * np.sin(x[0]) * x[1], 0.05 * np.cos(2 * x[1]) + 0.03 * x[0] ** 2,
+                                       0.1 * x[0] * x[1] ** 2]))
+    xi = ufl.SpatialCoordinate(mesh)
+    kin = Kinematics(geometry.cylinder(2.0)(xi), u,
+                     [ufl.as_vector((ufl.cos(0.3 + 0.4 * xi[0]), ufl.sin(0.3 + 0.4 * xi[0]))),
+                      ufl.as_vector((-ufl.sin(0.2 * xi[1]), ufl.cos(0.2 * xi[1])))], hessian_variable=True)
+    f, g = kin.fibres
+    effects = [energy.matrix(kin, 1.1, 0.7), energy.fibre_stretch(f, 3.0, "f"),
+               energy.fibre_stretch(g, 3.0, "g", compression=False), energy.fibre_angle(kin, 0, 1, 0.8, "fg"),
+               energy.koiter(kin, 5.0, 0.3, 0.1), energy.inextensibility_penalty(g, 2.0, "g")]
+    effects += [energy.fibre_bending(fib, mode, 1.3, "nominal", n) for fib, n in ((f, "f"), (g, "g")) for mode in MODES]
+    test = ufl.TestFunction(V)
+    dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 6})
+    sqrtA = kin.reference.area_ratio
+    for effect in effects:
+        assert effect.tau is not None, effect.name
+        dW = compat.compile_form(ufl.derivative(effect.W * sqrtA * dx, u, test))
+        work = compat.compile_form(internal_virtual_work(effect, kin, u, test) * sqrtA * dx)
+        a, b = compat.create_vector(dW), compat.create_vector(work)
+        compat.assemble_vector_into(a, [dW])
+        compat.assemble_vector_into(b, [work])
+        b.axpy(-1.0, a)
+        assert b.norm() <= 1e-11 * a.norm(), f"{effect.name}: {b.norm():.2e} vs {a.norm():.2e}"

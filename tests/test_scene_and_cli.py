@@ -99,6 +99,9 @@ def test_cli_run_writes_result_fields_and_plot(tmp_path):
     assert abs(result["outputs"]["F1"] - F1) / F1 < 1e-8
     for f in ("load_curves.png", "fields/displacement.pvd", "fields/fibres.pvd"):
         assert (out / f).is_file(), f
+    pieces = "".join(p.read_text() for p in (out / "fields").glob("fibres*.pvtu"))
+    for name in ("stretch[warp]", "kappa_g[weft]", "shear_angle", "tau^11", "tau^12", "tau^22"):
+        assert f'Name="{name}"' in pieces, name
 
 
 def test_cli_solver_failure_exits_1_and_keeps_last_state(tmp_path):
