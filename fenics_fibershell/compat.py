@@ -6,6 +6,7 @@ sees meshes, UFL expressions, and NumPy arrays.
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 import ufl
@@ -14,6 +15,7 @@ from petsc4py import PETSc
 
 import dolfinx
 import dolfinx.fem
+import dolfinx.jit
 import dolfinx.fem.petsc
 import dolfinx.io
 import dolfinx.io.gmshio
@@ -145,9 +147,10 @@ def write_vtk(filename, mesh, functions, time: float = 0.0) -> None:
 
 # --- problem assembly --------------------------------------------------------
 
-def constant(mesh, value: float):
-    """A mesh constant (changed in place by ``.value = ...`` between solves)."""
-    return dolfinx.fem.Constant(mesh, PETSc.ScalarType(value))
+def constant(mesh, value):
+    """A mesh constant, scalar or vector (changed in place by ``.value = ...`` between solves)."""
+    return dolfinx.fem.Constant(mesh, np.asarray(value, dtype=PETSc.ScalarType) if np.ndim(value)
+                                else PETSc.ScalarType(value))
 
 
 def tag_rectangle_edges(mesh, p0, p1):
@@ -177,6 +180,26 @@ def component_dofs(V, component: int, facet_tags, tag: int):
     return dofs, collapsed
 
 
+def edge_and_layer_dofs(V, facet_tags, tag: int):
+    """Dofs of ``V`` (all three components of a vector space or subspace, local
+    numbering of the parent) on the facets marked ``tag``, and on every cell
+    that touches them: ``(edge dofs, layer dofs)``."""
+    mesh = V.mesh
+    tdim = mesh.topology.dim
+    mesh.topology.create_connectivity(tdim - 1, tdim)
+    facet_to_cell = mesh.topology.connectivity(tdim - 1, tdim)
+    facets = facet_tags.find(tag)
+    cells = np.unique(np.hstack([facet_to_cell.links(f) for f in facets] + [np.zeros(0, np.int32)])).astype(np.int32)
+    edge = [dolfinx.fem.locate_dofs_topological(V.sub(k), tdim - 1, facets) for k in range(3)]
+    layer = [dolfinx.fem.locate_dofs_topological(V.sub(k), tdim, cells) for k in range(3)]
+    return np.hstack(edge), np.hstack(layer)
+
+
+def owned_dot(comm, x, y, owned: int) -> float:
+    """Global dot product of two local arrays over their owned entries."""
+    return comm.allreduce(float(np.dot(x[:owned], y[:owned])), op=MPI.SUM)
+
+
 def all_component_dofs(V, component: int):
     """All dofs of one vector component: ``(dofs, collapsed subspace)``."""
     sub = V.sub(component)
@@ -190,9 +213,33 @@ def dirichlet_bc(V, component: int, dofs, value_function):
     return dolfinx.fem.dirichletbc(value_function, dofs, V.sub(component))
 
 
+# UFL orders the two operands of a sum of Constants by their repr, which holds the
+# Constant's global count: "...9)" sorts after "...10)", so the same scene built
+# after 9 or after 10 Constants gives a different expression and a new JIT
+# signature (a recompile of up to a minute).  Counts of one width sort as numbers:
+# start the counter at 10**9.
+ufl.constant.Constant._globalcount = max(ufl.constant.Constant._globalcount, 10 ** 9)
+
+
 def compile_form(ufl_form, jit_params=None):
-    """JIT-compile one UFL form (FFCx + gcc, cached on disk)."""
-    return dolfinx.fem.form(ufl_form, jit_params=jit_params or {})
+    """JIT-compile one UFL form (FFCx + gcc, cached on disk).
+
+    Derivatives are expanded first, so that a form that expands to nothing
+    (the Jacobian of dead loads) is found and None returned for it.
+    """
+    expanded = ufl.algorithms.expand_derivatives(ufl_form)
+    return None if expanded.empty() else dolfinx.fem.form(expanded, jit_params=jit_params or {})
+
+
+def jit_cache_modules(comm) -> frozenset:
+    """Names of the compiled modules in the FFCx/DOLFINx JIT cache directory
+    (read on rank 0, the rank that compiles): a form whose module is new was
+    compiled (cold), otherwise it was loaded from the cache (warm)."""
+    names = None
+    if comm.rank == 0:
+        cache = Path(dolfinx.jit.get_parameters()["cache_dir"]).expanduser()
+        names = frozenset(p.name for p in cache.glob("libffcx_*.so")) if cache.is_dir() else frozenset()
+    return comm.bcast(names, root=0)
 
 
 def has_interior_facet_integrals(form) -> bool:

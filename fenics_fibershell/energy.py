@@ -48,8 +48,8 @@ class Effect:
     penalties: list = field(default_factory=list)
     P: object = None
     # Work-conjugate stresses (contravariant 2x2, per reference area):
-    # dW = 1/2 tau : da + M0 : db + Mbar0 : dbbar_i (e:Giie); None where this
-    # term has no closed form here (non-nominal bending measures).
+    # dW = 1/2 tau : da + M0 : db + Mbar0 : dbbar_i (e:Giie); M0, Mbar0 are
+    # None for terms that do not see b_ab or bbar_ab.
     tau: object = None
     M0: object = None
     Mbar0: object = None
@@ -94,13 +94,37 @@ def fibre_angle(kin: Kinematics, k: int, m: int, eps_a, name: str) -> Effect:
     return Effect(f"fibre_angle[{name}]", eps_a / 4 * dgamma ** 2, tau=tau)
 
 
+# eps_ab: c_beta = sqrt(det a) eps_gamma_beta l^gamma for c = n x l
+_PERMUTATION = ufl.as_matrix([[0.0, 1.0], [-1.0, 0.0]])
+
+
+def _curvature_change(fibre: Fibre, mode: str, measure: str, a, B):
+    """The measure of ``fibre_bending`` written as a function of independent
+    ``a_ab`` and ``B = b_ab`` (``bbar_ab`` for ``geodesic``), the route
+    ``W(a, b, bbar)`` of (e:WEKoo), so that ``tau = 2 dW/da``, ``M0 = dW/db``,
+    ``Mbar0 = dW/dbbar`` (e:consticomoo) follow by differentiation."""
+    L, C0 = fibre.reference.L_alpha, fibre.reference.c_alpha
+    Lam = dot(L, a * L)
+    power = MEASURES.index(measure)          # lam^p: p = 0, 1, 2 for absolute, stretch_excluded, nominal
+    if mode == "torsion" and measure == "nominal":
+        current = dot(C0, B * L)                                      # T_g = b_ab c0^a L^b
+    elif mode == "torsion":
+        l = L / ufl.sqrt(Lam)
+        c_up = ufl.inv(a) * (ufl.sqrt(ufl.det(a)) * _PERMUTATION.T * l)
+        current = dot(l, B * c_up) * Lam ** (power / 2)               # tau_g = b_ab l^a c^b (e:taug_bab)
+    else:
+        current = dot(L, B * L) / Lam * Lam ** (power / 2)            # kappa = B_ab l^a l^b (e:Kn_bab), (e:kg1)
+    return current - fibre.reference.curvature(mode)
+
+
 def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Effect:
-    """Fibre bending or torsion ``beta/2 m^2`` (e:eg_W1).
+    """Fibre bending or torsion ``beta/2 m^2`` (e:eg_W1), the route ``W(a, b, kappa_g)`` of (e:WEKo).
 
     ``mode``: ``normal`` (out-of-plane bending, ``beta_n``), ``geodesic``
     (in-plane bending, ``beta_g``) or ``torsion`` (geodesic torsion,
     ``beta_tau``).  ``measure``: ``absolute``, ``stretch_excluded`` or
-    ``nominal`` (Table 1).  ``beta``: force x length.
+    ``nominal`` (Table 1).  ``beta``: force x length.  Only the nominal
+    measures leave the membrane unstressed (``tau = 0``).
     """
     if mode not in MODES or measure not in MEASURES:
         raise ValueError(f"fibre_bending: mode {mode!r} / measure {measure!r} not in {MODES} / {MEASURES}")
@@ -119,14 +143,44 @@ def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Eff
         director = fibre.surface.n if mode == "normal" else fibre.c
         T_ref = lambda nu: dot(L, nu) ** 2
         T = fibre.lam ** power * ufl.outer(l, l)
-    # Nominal measures are linear in b (or bbar) alone: M = beta m dm/db (e:eg_tauab_W1).
-    couple = {}
-    if measure == "nominal":
-        pair = ufl.sym(ufl.outer(c0, L)) if mode == "torsion" else ufl.outer(L, L)
-        couple = {"tau": 0 * pair, ("Mbar0" if mode == "geodesic" else "M0"): beta * m * pair}
+    a = ufl.variable(fibre.surface.a_ab)
+    B = ufl.variable(fibre.bbar_ab if mode == "geodesic" else fibre.surface.b_ab)
+    W_route = 0.5 * beta * _curvature_change(fibre, mode, measure, a, B) ** 2
+    couple = ufl.sym(ufl.diff(W_route, B))
     return Effect(f"fibre_{mode}[{name}]", 0.5 * beta * m ** 2,
                   [PenaltyTerm(director, lambda nu: beta * T_ref(nu) ** 2)],
-                  P=beta * m * ufl.outer(director, T), fibre=fibre, **couple)
+                  P=beta * m * ufl.outer(director, T), fibre=fibre,
+                  tau=2 * ufl.sym(ufl.diff(W_route, a)),
+                  **{("Mbar0" if mode == "geodesic" else "M0"): couple})
+
+
+def director_gradient_bending(kin: Kinematics, k: int, H, name: str) -> Effect:
+    """In-plane bending through the director gradient, the route ``W(a, b, bbar)`` (e:WEKoo).
+
+    ``W = 1/2 H_ij (Kbar : h_i)(Kbar : h_j)`` with ``Kbar = bbar - Bbar``
+    (e:Ktenb) of family ``k`` and the reference structural tensors
+    ``h_1 = L (x) L``, ``h_2 = sym(L (x) C_0)``.  ``H`` (2x2 symmetric, positive
+    semi-definite, force x length): ``H_11`` alone is the nominal in-plane
+    bending ``beta_g/2 K_g^2``; ``H_22`` resists the change of ``bbar`` across
+    the fibres (the splay of the fibre field, as in pantographic sheets);
+    ``H_12`` couples the two.  ``Mbar0 = dW/dbbar = H_ij (Kbar : h_j) h_i``
+    (e:consticomoo); ``tau = M0 = 0``.
+    """
+    fibre = kin.fibres[k]
+    L, C0 = fibre.reference.L_alpha, fibre.reference.c_alpha
+    h = [ufl.outer(L, L), ufl.sym(ufl.outer(L, C0))]
+    strain = [inner(kin.Kbar_ab(k), h_i) for h_i in h]
+    pairs = [(i, j) for i in range(2) for j in range(2)]
+    W = 0.5 * sum(H[i][j] * strain[i] * strain[j] for i, j in pairs)
+    Mbar0 = sum(H[i][j] * strain[j] * h[i] for i, j in pairs)
+    # bbar_ab = sym(l_a w_b) sees x_,gd only through w_b = l^g c . x_,gb + ... (e:bbarab_ok),
+    # so P = dW/dx_,gd = c (x) l^g (Mbar0 l)^d.
+    P = ufl.outer(fibre.c, ufl.outer(fibre.l_alpha, Mbar0 * fibre.l_cov))
+    # reference slopes of the two strains across an edge with normal nu: (L.nu)(h_i L.nu)
+    slope = lambda nu: [dot(L, nu) ** 2, 0.5 * dot(L, nu) * dot(C0, nu)]
+    stiffness = lambda nu: sum(H[i][j] * slope(nu)[i] * slope(nu)[j] for i, j in pairs)
+    return Effect(f"director_gradient[{name}]", W, [PenaltyTerm(fibre.c, stiffness)], P=P, fibre=fibre,
+                  tau=ufl.zero((2, 2)), Mbar0=Mbar0)
 
 
 def koiter(kin: Kinematics, E, nu, thickness) -> Effect:
@@ -149,8 +203,10 @@ def koiter(kin: Kinematics, E, nu, thickness) -> Effect:
     def H_contract(S):  # H^abcd S_cd
         return nu * ufl.tr(A * S) * A + (1 - nu) * A * S * A
 
+    M0 = bending * H_contract(kin.K_ab)
+    # b_ab = n . x_,ab (e:bab): P = dW/dx_,ab = n (x) M0
     return Effect("koiter", W, [PenaltyTerm(kin.current.n, lambda n_: bending * dot(n_, A * n_) ** 2)],
-                  tau=membrane * H_contract(kin.E_ab), M0=bending * H_contract(kin.K_ab))
+                  P=ufl.outer(kin.current.n, M0), tau=membrane * H_contract(kin.E_ab), M0=M0)
 
 
 def inextensibility_penalty(fibre: Fibre, penalty, name: str) -> Effect:

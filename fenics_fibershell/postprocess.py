@@ -34,6 +34,17 @@ def values_at_points(expr, mesh, points=INTERIOR_POINTS):
     return coords.reshape(m, 2), values.reshape((m,) + tuple(expr.ufl_shape))
 
 
+def triangle_lattice(n: int) -> np.ndarray:
+    """The ``(n+1)(n+2)/2 - 3n`` points of an ``n``-lattice strictly inside the
+    reference triangle: dense, edge-free sampling of fields (e.g. profiles)."""
+    return np.array([[i / n, j / n] for i in range(1, n) for j in range(1, n - i)])
+
+
+def gather(comm, array) -> np.ndarray:
+    """Concatenation of every rank's ``array`` along axis 0, on every rank."""
+    return np.concatenate(comm.allgather(np.asarray(array)))
+
+
 def evaluate(mesh, expressions: dict, points=INTERIOR_POINTS):
     """Evaluate many UFL expressions in one compiled kernel.
 

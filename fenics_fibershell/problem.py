@@ -47,6 +47,17 @@ class Timings:
     assembly: float = 0.0
     solve: float = 0.0
     jit_per_form: dict = field(default_factory=dict)
+    jit_compiled: list = field(default_factory=list)   # forms not found in the JIT cache (cold)
+
+    @property
+    def jit_cold(self) -> float:
+        """Seconds spent on forms that had to be compiled."""
+        return sum(t for name, t in self.jit_per_form.items() if name in self.jit_compiled)
+
+    @property
+    def jit_warm(self) -> float:
+        """Seconds spent on forms loaded from the JIT cache."""
+        return self.jit - self.jit_cold
 
 
 class ShellProblem:
@@ -92,12 +103,16 @@ class ShellProblem:
         self.slope_edges = []          # (edge, u_D or None, out_of_plane_only)
         self.bcs, self._bc_updates = [], []
         self.reaction_dofs = {}        # (edge, component) -> local dofs
+        self.moment_edges = {}         # edge -> compiled support (Nitsche) residual, see reaction_moment
         self.timings = Timings()
 
     # -- model ---------------------------------------------------------------
-    def kinematics(self, directions) -> Kinematics:
-        """Kinematics with the current Hessian as a UFL variable (for ``dW/dx_,ab``)."""
-        self.kin = Kinematics(self.X, self.u, directions, hessian_variable=True)
+    def kinematics(self, directions, hessian_variable=False) -> Kinematics:
+        """Kinematics of the state; ``hessian_variable`` makes ``x_,ab`` a UFL variable
+        for effects without a closed-form double force (see :func:`c1.double_force`).
+        The built-in effects all have one, and forms without variables keep a stable
+        JIT signature."""
+        self.kin = Kinematics(self.X, self.u, directions, hessian_variable=hessian_variable)
         return self.kin
 
     def add_effect(self, effect):
@@ -177,14 +192,14 @@ class ShellProblem:
     # -- forms ---------------------------------------------------------------
     def effect_residual(self, effect):
         """Residual 1-form of one effect: cell part plus, if it sees ``x_,ab``, its edge terms."""
-        kin, variation = self.kin, (self.state, self.test)
-        form = ufl.derivative(effect.W * kin.reference.area_ratio * self.dx, *variation)
+        kin = self.kin
+        form = ufl.derivative(effect.W * kin.reference.area_ratio * self.dx, self.state, self.test)
         if effect.second_order:
-            form += c1.interior_edges(effect, kin, self.u, self.v, variation, self.alpha, self.consistent,
+            form += c1.interior_edges(effect, kin, self.u, self.v, self.alpha, self.consistent,
                                       self.dS, self.h)
             for edge, u_D, out_of_plane_only in self.slope_edges:
-                form += c1.nitsche_edge(effect, kin, self.u, self.v, variation, u_D, self.alpha, self.consistent,
-                                        self.ds(edge.tag), self.h, out_of_plane_only)
+                form += c1.nitsche_edge(effect, kin, self.u, self.v, u_D, self.alpha,
+                                        self.consistent, self.ds(edge.tag), self.h, out_of_plane_only)
         return form
 
     def compile(self, jit_params=None):
@@ -193,17 +208,29 @@ class ShellProblem:
         if self.external:
             pairs.append(("loads", -sum(self.external)))
         self.residual_forms, self.jacobian_forms = [], []
+        comm = self.mesh.comm
         for name, F in pairs:
-            start = time.perf_counter()
+            cached, start = compat.jit_cache_modules(comm), time.perf_counter()
             self.residual_forms.append(compat.compile_form(F, jit_params))
-            self.jacobian_forms.append(compat.compile_form(ufl.derivative(F, self.state, self.trial), jit_params))
-            self.timings.jit_per_form[name] = time.perf_counter() - start
+            jacobian = compat.compile_form(ufl.derivative(F, self.state, self.trial), jit_params)
+            if jacobian is not None:                 # dead loads have none
+                self.jacobian_forms.append(jacobian)
+            self._record_jit(name, start, cached)
+        if self.moment_edges:
+            cached, start = compat.jit_cache_modules(comm), time.perf_counter()
+            self._compile_reaction_moments(jit_params)
+            self._record_jit("reaction moments", start, cached)
         self.timings.jit = sum(self.timings.jit_per_form.values())
         # Interior-facet forms have the widest sparsity: cell and boundary couplings are inside it.
-        widest = next((J for J, (n, _) in zip(self.jacobian_forms, pairs)
-                       if any(e.name == n and e.second_order for e in self.effects)), self.jacobian_forms[0])
+        widest = next((J for J in self.jacobian_forms if compat.has_interior_facet_integrals(J)),
+                      self.jacobian_forms[0])
         self.A = compat.create_matrix(widest)
         self.b = compat.create_vector(self.residual_forms[0])
+
+    def _record_jit(self, name, start, cached_before):
+        self.timings.jit_per_form[name] = time.perf_counter() - start
+        if compat.jit_cache_modules(self.mesh.comm) - cached_before:
+            self.timings.jit_compiled.append(name)
 
     @property
     def num_dofs(self) -> int:
@@ -240,6 +267,60 @@ class ShellProblem:
             local = float(values[dofs[dofs < owned]].sum())
             out[key] = self.mesh.comm.allreduce(local, op=MPI.SUM)
         return out
+
+
+    # -- reaction moments ------------------------------------------------------------
+    def track_reaction_moment(self, edge: str):
+        """Ask for :meth:`reaction_moment` on ``edge`` (before :meth:`compile`)."""
+        self.edge(edge)
+        self.moment_edges[edge] = None
+
+    def _compile_reaction_moments(self, jit_params):
+        self._axis = compat.constant(self.mesh, (0.0, 0.0, 1.0))
+        self._point = compat.constant(self.mesh, (0.0, 0.0, 0.0))
+        rotation = ufl.cross(self._axis, self.X + self.u - self._point)
+        # for a mixed space, the rotation lives on the collapsed displacement space
+        space, self._rotation_map = self.U.collapse() if self.q else (self.W, None)
+        self._rotation = compat.function(space)
+        self._rotation_expr = compat.interpolation_expression(rotation, self._rotation.function_space)
+        for edge in self.moment_edges:
+            support = [c1.nitsche_edge(e, self.kin, self.u, self.v, u_D, self.alpha,
+                                       self.consistent, self.ds(slope_edge.tag), self.h, out_of_plane_only)
+                       for slope_edge, u_D, out_of_plane_only in self.slope_edges if slope_edge.name == edge
+                       for e in self.effects if e.second_order]
+            edge_dofs, layer_dofs = compat.edge_and_layer_dofs(self.U, self.facet_tags, self.edge(edge).tag)
+            self.moment_edges[edge] = (compat.compile_form(sum(support)) if support else None, edge_dofs, layer_dofs)
+
+    def reaction_moment(self, edge: str, axis, point) -> float:
+        """Moment (force x length) about the line through ``point`` along the unit
+        ``axis`` (current configuration) that the supports of ``edge`` exert on the shell.
+
+        It is the virtual work of the support actions on the virtual rotation
+        ``v = axis x (x - point)``, read off the assembled residual: the nodal
+        reactions of the edge's prescribed dofs plus its weak (Nitsche) slope
+        constraint, ``sum_E R_i v_i - N_E(v)`` (nodes shared with another
+        constrained edge count for this one).
+        """
+        support, edge_dofs, layer_dofs = self.moment_edges[edge]
+        self._axis.value[:] = np.asarray(axis, float) / np.linalg.norm(axis)
+        self._point.value[:] = point
+        compat.interpolate_expression(self._rotation, self._rotation_expr)
+        rotation = np.zeros_like(self.state.x.array)
+        if self._rotation_map is None:
+            rotation[:] = self._rotation.x.array
+        else:
+            rotation[np.asarray(self._rotation_map)] = self._rotation.x.array
+        v_edge, v_layer = np.zeros_like(rotation), np.zeros_like(rotation)
+        v_edge[edge_dofs], v_layer[layer_dofs] = rotation[edge_dofs], rotation[layer_dofs]
+        compat.assemble_vector_into(self.b, self.residual_forms)
+        owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
+        moment = compat.owned_dot(self.mesh.comm, self.b.array_r, v_edge, owned)
+        if support is not None:
+            nitsche = compat.create_vector(support)
+            compat.assemble_vector_into(nitsche, [support])
+            moment -= compat.owned_dot(self.mesh.comm, nitsche.array_r, v_layer, owned)
+            nitsche.destroy()
+        return moment
 
 
 class StepFailed(RuntimeError):

@@ -164,6 +164,7 @@ ENERGY_TERMS = {
     "fibre_angle": {"fibres": "pair", "eps_a": "stiffness"},
     "fibre_bending": {"fibres": "families", "mode": ("normal", "geodesic", "torsion"),
                       "measure": ("absolute", "stretch_excluded", "nominal"), "beta": "stiffness"},
+    "director_gradient": {"fibres": "families", "H": "structural_matrix"},
     "koiter": {"E": "stiffness", "nu": "ratio", "thickness": "length"},
     "inextensible": {"fibres": "families", "method": ("multiplier", "penalty"), "penalty": "stiffness"},
 }
@@ -292,6 +293,20 @@ def load(path) -> Scene:
                     raise SceneError(path, name, "must name two different fibre families")
                 if not fams:
                     raise SceneError(path, name, "must name at least one fibre family")
+            elif spec == "structural_matrix":
+                H = e.get(key, list, required=True)
+                if (len(H) != 2 or any(not isinstance(row, list) or len(row) != 2 for row in H)
+                        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for row in H for v in row)):
+                    raise SceneError(path, name, "must be a 2x2 matrix of numbers [[H11, H12], [H12, H22]]")
+                for row in H:
+                    for col, v in enumerate(row):
+                        finite(name, v)
+                        row[col] = float(v)
+                if H[0][1] != H[1][0]:
+                    raise SceneError(path, name, f"must be symmetric, got H12 = {H[0][1]} and H21 = {H[1][0]}")
+                if H[0][0] < 0 or H[1][1] < 0 or H[0][0] * H[1][1] < H[0][1] ** 2:
+                    raise SceneError(path, name, "must be positive semi-definite (an energy that can be negative "
+                                     "has no stable equilibrium)")
             elif spec is bool:
                 e.get(key, bool, default=ENERGY_DEFAULTS[key])
             else:
@@ -364,6 +379,25 @@ def load(path) -> Scene:
             it.get("component", str, required=True, choices=tuple(EDGE_COMPONENTS))
             it.finish()
             items[k] = io_
+    moments = o.get("reaction_moment", list, default=[])
+    for k, item in enumerate(moments):
+        io_ = {}
+        it = _Table(path, f"output.reaction_moment[{k}]", item, io_)
+        it.get("name", str, required=True)
+        edge = it.get("edge", str, required=True)
+        if edge not in edge_names:
+            raise SceneError(path, f"output.reaction_moment[{k}].edge",
+                             f"unknown edge {edge!r} (this mesh has: {', '.join(edge_names)})")
+        for key in ("axis", "point"):
+            vec = it.get(key, list, required=True)
+            if len(vec) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vec):
+                raise SceneError(path, f"output.reaction_moment[{k}].{key}", "must be three numbers [x, y, z]")
+            for v in vec:
+                finite(f"output.reaction_moment[{k}].{key}", v)
+        if not any(io_["axis"]):
+            raise SceneError(path, f"output.reaction_moment[{k}].axis", "must not be zero")
+        it.finish()
+        moments[k] = io_
     averages = o.get("average", list, default=[])
     valid = list(QUANTITIES) + [f"{q}[{n}]" for q in FIBRE_QUANTITIES for n in names] + (
         ["shear_angle"] if len(names) >= 2 else [])

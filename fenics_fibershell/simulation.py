@@ -109,6 +109,9 @@ class Simulation:
             return [energy.fibre_stretch(f, c(e["eps_L"]), n, e["compression"]) for n, f in fibres]
         if term == "fibre_bending":
             return [energy.fibre_bending(f, e["mode"], c(e["beta"]), e["measure"], n) for n, f in fibres]
+        if term == "director_gradient":
+            H = [[c(v) for v in row] for row in e["H"]]
+            return [energy.director_gradient_bending(kin, fam[n], H, n) for n, _ in fibres]
         if e["method"] == "multiplier":
             return [energy.inextensibility_multiplier(f, self.problem.q[self.multiplier[n]], n) for n, f in fibres]
         return [energy.inextensibility_penalty(f, c(e["penalty"]), n) for n, f in fibres]
@@ -159,6 +162,13 @@ class Simulation:
                 raise SceneError(self.scene.path, f"output.reaction[{k}]",
                                  f"component {r['component']} of edge {r['edge']!r} is not prescribed: "
                                  "reactions exist only where displacements are")
+        constrained = {edge for edge, _ in p.reaction_dofs}
+        for k, r in enumerate(out["reaction_moment"]):
+            if r["edge"] not in constrained:
+                raise SceneError(self.scene.path, f"output.reaction_moment[{k}].edge",
+                                 f"edge {r['edge']!r} has no support (displacement, clamped or symmetry) "
+                                 "whose reaction moment could be read")
+            p.track_reaction_moment(r["edge"])
         sqrtA = self.kin.reference.area_ratio
         self.scalar_forms = {}
         for r in out["edge_average"]:
@@ -174,6 +184,8 @@ class Simulation:
         reactions = self.problem.reactions() if self.scene["output"]["reaction"] else {}
         for r in self.scene["output"]["reaction"]:
             values[r["name"]] = reactions[(r["edge"], EDGE_COMPONENTS[r["component"]])]
+        for r in self.scene["output"]["reaction_moment"]:
+            values[r["name"]] = self.problem.reaction_moment(r["edge"], r["axis"], r["point"])
         for name, (num, den) in self.compiled_outputs.items():
             values[name] = compat.assemble_scalar(num) / compat.assemble_scalar(den)
         return values
@@ -188,7 +200,10 @@ class Simulation:
         p.compile()
         self.compiled_outputs = {n: (compat.compile_form(a), compat.compile_form(b))
                                  for n, (a, b) in self.scalar_forms.items()}
-        self.log(f"  JIT {p.timings.jit:.1f} s (" + ", ".join(f"{k} {v:.1f} s" for k, v in p.timings.jit_per_form.items()) + ")")
+        t = p.timings
+        self.log(f"  JIT {t.jit:.1f} s: {t.jit_cold:.1f} s compiling {len(t.jit_compiled)} form pair(s), "
+                 f"{t.jit_warm:.1f} s loading the rest from the cache ("
+                 + ", ".join(f"{k} {v:.1f} s" for k, v in t.jit_per_form.items()) + ")")
         self.series = {"t": [0.0]}
         for name, v in self.evaluate_outputs().items():
             self.series[name] = [v]
@@ -212,7 +227,8 @@ class Simulation:
             "outputs": {k: v[-1] for k, v in self.series.items() if k != "t"},
             "series": self.series, "steps": stepper.history,
             "newton_iterations": [h["newton_iterations"] for h in stepper.history],
-            "timings_s": {"mesh": t.mesh, "jit": t.jit, "jit_per_form": t.jit_per_form,
+            "timings_s": {"mesh": t.mesh, "jit": t.jit, "jit_cold": t.jit_cold, "jit_warm": t.jit_warm,
+                          "jit_per_form": t.jit_per_form, "jit_compiled_forms": t.jit_compiled,
                           "assembly": t.assembly, "linear_solve": t.solve,
                           "total": time.perf_counter() - total + t.mesh},
             "versions": compat.library_versions(),
@@ -220,8 +236,8 @@ class Simulation:
 
     def fields(self):
         """``(vector fields, scalar fields)`` to write: the displacement; per family
-        stretch and curvatures; the shear angle; and, where every effect has them in
-        closed form, the stress and couple components tau^ab, M0^ab, Mbar0_i^ab."""
+        stretch and curvatures; the shear angle; the stress and couple components
+        tau^ab, M0^ab, Mbar0_i^ab (per reference area, e:consticomoo)."""
         p, kin = self.problem, self.kin
         scalars = {}
         for name, k in self.family.items():
@@ -230,21 +246,18 @@ class Simulation:
                             f"kappa_g[{name}]": f.kappa_g, f"tau_g[{name}]": f.tau_g})
         if len(self.family) >= 2:
             scalars["shear_angle"] = kin.shear_angle(0, 1)
-        if all(e.tau is not None for e in p.effects):
-            tensors = {"tau": sum(e.tau for e in p.effects)}
-            couples = [e.M0 for e in p.effects if e.M0 is not None]
-            if couples:
-                tensors["M0"] = sum(couples)
-            for name, k in self.family.items():
-                in_plane = [e.Mbar0 for e in p.effects if e.Mbar0 is not None and e.fibre is kin.fibres[k]]
-                if in_plane:
-                    tensors[f"Mbar0[{name}]"] = sum(in_plane)
-            for label, T in tensors.items():
-                base, _, fam = label.partition("[")
-                for a, b in ((0, 0), (0, 1), (1, 1)):
-                    scalars[f"{base}^{a + 1}{b + 1}" + (f"[{fam}" if fam else "")] = T[a, b]
-        else:
-            self.log("  (stress and couple fields need closed forms: non-nominal bending measures have none yet)")
+        tensors = {"tau": sum(e.tau for e in p.effects)}
+        couples = [e.M0 for e in p.effects if e.M0 is not None]
+        if couples:
+            tensors["M0"] = sum(couples)
+        for name, k in self.family.items():
+            in_plane = [e.Mbar0 for e in p.effects if e.Mbar0 is not None and e.fibre is kin.fibres[k]]
+            if in_plane:
+                tensors[f"Mbar0[{name}]"] = sum(in_plane)
+        for label, T in tensors.items():
+            base, _, fam = label.partition("[")
+            for a, b in ((0, 0), (0, 1), (1, 1)):
+                scalars[f"{base}^{a + 1}{b + 1}" + (f"[{fam}" if fam else "")] = T[a, b]
         S = compat.scalar_space(self.mesh, p.degree)
         out = []
         for name, e in scalars.items():

@@ -2,6 +2,7 @@
 and the nominal K_g measure breaking the homogeneous annulus state."""
 import math
 import re
+from pathlib import Path
 
 import pytest
 from mpi4py import MPI
@@ -26,7 +27,7 @@ def scene_variant(tmp_path, name, **replacements):
     for pattern, new in replacements.items():
         text, n = re.subn(pattern, new.replace("\\", "\\\\"), text, flags=re.M)
         assert n == 1, pattern
-    path = tmp_path / f"{comm.rank}-{name}"
+    path = tmp_path / f"{comm.rank}-{Path(name).name}"
     path.write_text(text)
     return path
 
@@ -116,6 +117,27 @@ def test_inplane_bending_strip_matches_the_beam_limit():
     beam = p["M"] * p["W"] * p["Lx"] ** 2 / (2 * EI)
     assert result["status"] == "ok"
     assert abs(result["outputs"]["tip_uy"] / beam - 1) < 0.01
+    # the clamp holds the applied couple: reaction moment -M W (measured 4.6e-6 off;
+    # 1.0e-4 at M = 3e-4, 30 times the load, in the geometrically nonlinear range)
+    assert abs(result["outputs"]["clamp_moment"] / (-p["M"] * p["W"]) - 1) < 1e-4
     # linear regime: the load curve is straight through the origin to 1e-4
     t, u = result["series"]["t"], result["series"]["tip_uy"]
     assert max(abs(ui - ti * u[-1]) for ti, ui in zip(t, u)) < 1e-4 * abs(u[-1])
+
+
+def test_director_gradient_route_reproduces_nominal_inplane_bending(tmp_path):
+    """W(a, b, bbar) with H = [[beta_g, 0], [0, 0]] (e:WEKoo) is the nominal
+    beta_g/2 K_g^2 of the route W(a, b, kappa_g) (e:WEKo): the strip ends in the
+    same state; H_22 (splay across the fibres) leaves a beam-like strip almost alone."""
+    def tip(H):
+        path = scene_variant(tmp_path, "../inplane_bending_strip.toml", **{
+            r'^term = "fibre_bending"\nfibres = \["warp"\]\nmode = "geodesic"\nbeta = 1e-3$':
+                f'term = "director_gradient"\nfibres = ["warp"]\nH = {H}'})
+        result = Simulation(load(path), comm, log=lambda m: None).run()
+        assert result["status"] == "ok"
+        return result["outputs"]["tip_uy"]
+    reference = Simulation(load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml"), comm,
+                           log=lambda m: None).run()["outputs"]["tip_uy"]
+    assert abs(tip("[[1e-3, 0.0], [0.0, 0.0]]") / reference - 1) < 1e-9
+    with_splay = tip("[[1e-3, 0.0], [0.0, 1e-3]]")
+    assert 0 < 1 - with_splay / reference < 0.02

@@ -33,6 +33,52 @@ def test_closed_form_double_force(setting, check, mode, measure):
     assert postprocess.global_max(comm, np.abs(v["P"])) > 1e-3
 
 
+def test_koiter_double_force(setting, check):
+    mesh, kin = setting
+    effect = energy.koiter(kin, 5.0, 0.3, 0.1)
+    _, v = postprocess.evaluate(mesh, {"P": effect.P, "dW/dG": ufl.diff(effect.W, kin.G)})
+    sym = lambda P: 0.5 * (P + P.transpose(0, 1, 3, 2))
+    check("P (koiter)", sym(v["P"]), sym(v["dW/dG"]), rtol=1e-12)
+
+
+def test_director_gradient_double_force(setting, check):
+    """The director-gradient route's closed-form P, with a full structural matrix H."""
+    mesh, kin = setting
+    effect = energy.director_gradient_bending(kin, 0, [[1.3, 0.4], [0.4, 0.9]], "f")
+    _, v = postprocess.evaluate(mesh, {"P": effect.P, "dW/dG": ufl.diff(effect.W, kin.G)})
+    sym = lambda P: 0.5 * (P + P.transpose(0, 1, 3, 2))
+    check("P (director gradient)", sym(v["P"]), sym(v["dW/dG"]), rtol=1e-12)
+
+
+def test_director_gradient_reduces_to_nominal_geodesic(setting, check):
+    """H = [[beta, 0], [0, 0]] is the nominal in-plane bending beta/2 K_g^2: Kbar : L L = K_g."""
+    mesh, kin = setting
+    route_b = energy.director_gradient_bending(kin, 0, [[1.3, 0.0], [0.0, 0.0]], "f")
+    route_a = energy.fibre_bending(kin.fibres[0], "geodesic", 1.3, "nominal", "f")
+    _, v = postprocess.evaluate(mesh, {"b": route_b.W, "a": route_a.W, "Mb": route_b.Mbar0, "Ma": route_a.Mbar0})
+    check("W", v["b"], v["a"], rtol=1e-12)
+    check("Mbar0", v["Mb"], v["Ma"], rtol=1e-12)
+    assert postprocess.global_max(comm, np.abs(v["a"])) > 1e-4
+
+
+def test_splay_strain_of_a_sheared_fan(check):
+    """x = (X cos(k Y), X sin(k Y) + Y) keeps the fibres along X straight and
+    unstretched (l = a_1, kappa_g = 0) but turns them at the rate k across the
+    fibres: l_,Y = k c, so bbar = sym(l_a w_b) with w = (0, k) and
+    Kbar : sym(L (x) C_0) = (l_1 w_2 + l_2 w_1)/2 = k/2 everywhere."""
+    k = 0.7
+    mesh = geometry.rectangle(comm, (-0.5, -0.5), (0.5, 0.5), (2, 2))
+    xi = ufl.SpatialCoordinate(mesh)
+    X = geometry.plane(xi)
+    x = ufl.as_vector((xi[0] * ufl.cos(k * xi[1]), xi[0] * ufl.sin(k * xi[1]) + xi[1], 0.0))
+    kin = Kinematics(X, x - X, [ufl.as_vector((1.0, 0.0))])
+    f0 = kin.fibres[0].reference
+    splay = ufl.inner(kin.Kbar_ab(0), ufl.sym(ufl.outer(f0.L_alpha, f0.c_alpha)))
+    _, v = postprocess.evaluate(mesh, {"splay": splay, "kg": kin.fibres[0].kappa_g})
+    check("splay", v["splay"], k / 2)
+    check("kappa_g", v["kg"], 0.0, scale=1.0)
+
+
 def internal_virtual_work(effect, kin, state, test):
     """1/2 tau : da + M0 : db + Mbar0 : dbbar (e:Giie) with the effect's closed forms."""
     d = lambda q: ufl.derivative(q, state, test)
@@ -45,9 +91,8 @@ def internal_virtual_work(effect, kin, state, test):
 
 
 def test_stresses_and_couples_are_work_conjugate():
-    """For every term with closed-form tau, M0, Mbar0 (nominal measures):
-    int (1/2 tau:da + M0:db + Mbar0:dbbar) dA equals the assembled dW, at a
-    curved, deformed state with two curved families."""
+    """For every term and measure: int (1/2 tau:da + M0:db + Mbar0:dbbar) dA
+    equals the assembled dW, at a curved, deformed state with two curved families."""
     from fenics_fibershell import compat
     mesh = geometry.rectangle(comm, (-1.0, 0.0), (1.0, 1.5), (3, 3))
     V = compat.vector_space(mesh, 2)
@@ -62,12 +107,13 @@ def test_stresses_and_couples_are_work_conjugate():
     effects = [energy.matrix(kin, 1.1, 0.7), energy.fibre_stretch(f, 3.0, "f"),
                energy.fibre_stretch(g, 3.0, "g", compression=False), energy.fibre_angle(kin, 0, 1, 0.8, "fg"),
                energy.koiter(kin, 5.0, 0.3, 0.1), energy.inextensibility_penalty(g, 2.0, "g")]
-    effects += [energy.fibre_bending(fib, mode, 1.3, "nominal", n) for fib, n in ((f, "f"), (g, "g")) for mode in MODES]
+    effects += [energy.fibre_bending(fib, mode, 1.3, measure, n) for fib, n in ((f, "f"), (g, "g"))
+                for mode in MODES for measure in MEASURES]
+    effects += [energy.director_gradient_bending(kin, 1, [[1.3, 0.4], [0.4, 0.9]], "g")]
     test = ufl.TestFunction(V)
     dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": 6})
     sqrtA = kin.reference.area_ratio
     for effect in effects:
-        assert effect.tau is not None, effect.name
         dW = compat.compile_form(ufl.derivative(effect.W * sqrtA * dx, u, test))
         work = compat.compile_form(internal_virtual_work(effect, kin, u, test) * sqrtA * dx)
         a, b = compat.create_vector(dW), compat.create_vector(work)

@@ -46,6 +46,15 @@ BAD = [
     ("missing gmsh script", BIAXIAL.replace('mesh = "rectangle"', 'mesh = "gmsh:nosuchmesh"'),
      "geometry.mesh", "no gmsh script"),
     ("not TOML", "title = \n", "", "not valid TOML"),
+    ("structural matrix not symmetric",
+     BIAXIAL + '\n[[energy]]\nterm = "director_gradient"\nfibres = ["warp"]\nH = [[1.0, 0.2], [0.1, 1.0]]\n',
+     "energy[3].H", "must be symmetric"),
+    ("structural matrix indefinite",
+     BIAXIAL + '\n[[energy]]\nterm = "director_gradient"\nfibres = ["warp"]\nH = [[1.0, 2.0], [2.0, 1.0]]\n',
+     "energy[3].H", "positive semi-definite"),
+    ("zero moment axis",
+     BIAXIAL + '\n[[output.reaction_moment]]\nname = "M"\nedge = "left"\naxis = [0, 0, 0]\npoint = [0, 0, 0]\n',
+     "output.reaction_moment[0].axis", "must not be zero"),
 ]
 
 
@@ -76,6 +85,20 @@ def test_reaction_output_needs_a_prescribed_component(tmp_path):
     from fenics_fibershell.simulation import Simulation
     with pytest.raises(SceneError, match=r"output.reaction\[1\]: component x of edge 'top' is not prescribed"):
         Simulation(load(write(tmp_path, text)), comm)
+
+
+def test_jit_times_split_into_cold_and_warm(tmp_path):
+    """A load whose expression holds a literal never compiled before is a cache
+    miss (cold); the second run of the same scene loads everything (warm)."""
+    from fenics_fibershell.simulation import Simulation
+    import time
+    literal = comm.bcast(f"{time.time() % 1e4:.6f}", root=0)
+    text = BIAXIAL + f'\n[[boundary]]\nedge = "top"\ntype = "traction"\nvalue = [0.0, "1e-12 * t * {literal}", 0.0]\n'
+    path = write(tmp_path, text)
+    runs = [Simulation(load(path), comm, log=lambda m: None).run()["timings_s"] for _ in range(2)]
+    assert "loads" in runs[0]["jit_compiled_forms"] and runs[0]["jit_cold"] > 0.0
+    assert runs[1]["jit_compiled_forms"] == [] and runs[1]["jit_cold"] == 0.0
+    assert abs(runs[0]["jit_cold"] + runs[0]["jit_warm"] - runs[0]["jit"]) < 1e-9
 
 
 def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
@@ -147,6 +170,6 @@ def test_only_the_named_effects_are_built_and_compiled():
                    for f in sim.problem.residual_forms + sim.problem.jacobian_forms)
     strip = Simulation(load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml"), comm, log=lambda m: None)
     strip.problem.compile()
-    assert list(strip.problem.timings.jit_per_form) == ["matrix", "fibre_geodesic[warp]", "loads"]
+    assert list(strip.problem.timings.jit_per_form) == ["matrix", "fibre_geodesic[warp]", "loads", "reaction moments"]
     with_edges = [compat.has_interior_facet_integrals(f) for f in strip.problem.jacobian_forms]
     assert with_edges == [False, True, False]
