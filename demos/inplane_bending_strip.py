@@ -17,14 +17,13 @@ results/inplane_bending_strip`` (also under ``mpirun -n 2``).
 """
 import argparse
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from fenics_fibershell import postprocess
-from fenics_fibershell.scene import load
+from fenics_fibershell.scene import load_text
 from fenics_fibershell.simulation import Simulation
 
 comm = MPI.COMM_WORLD
@@ -43,13 +42,7 @@ def scene_with(**values):
     text = template
     for key, value in values.items():
         text = re.sub(rf"^{key} = .*$", f"{key} = {value!r}", text, count=1, flags=re.M)
-    path = None
-    if comm.rank == 0:
-        handle = tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False)
-        handle.write(text)
-        handle.close()
-        path = handle.name
-    return load(comm.bcast(path, root=0))
+    return load_text(text, comm)
 
 
 # ## 1. Small moment: the beam limit, for several beta_g

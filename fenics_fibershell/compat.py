@@ -98,7 +98,7 @@ def num_local_cells(mesh) -> int:
 def evaluate_at_reference_points(expr, mesh, points: np.ndarray) -> np.ndarray:
     """Values of UFL ``expr`` at reference-cell ``points`` (shape (p, 2)) in
     every locally owned cell; shape ``(cells, p) + expr.ufl_shape``."""
-    compiled = dolfinx.fem.Expression(expr, np.asarray(points, float))
+    compiled = dolfinx.fem.Expression(expr, np.asarray(points, float), jit_params=JIT_PARAMS)
     cells = np.arange(num_local_cells(mesh), dtype=np.int32)
     values = compiled.eval(cells)
     return values.reshape((cells.size, points.shape[0]) + tuple(expr.ufl_shape))
@@ -129,7 +129,7 @@ def function(V, name: str | None = None):
 
 def interpolation_expression(expr, V):
     """Compile UFL ``expr`` for interpolation into space ``V`` (reuse it every load step)."""
-    return dolfinx.fem.Expression(expr, V.element.interpolation_points())
+    return dolfinx.fem.Expression(expr, V.element.interpolation_points(), jit_params=JIT_PARAMS)
 
 
 def interpolate_expression(function, expr) -> None:
@@ -213,6 +213,10 @@ def dirichlet_bc(V, component: int, dofs, value_function):
     return dolfinx.fem.dirichletbc(value_function, dofs, V.sub(component))
 
 
+# FFCx waits only 10 s for a module another process is compiling into the same
+# cache before it gives up (TimeoutError); the largest shell kernels take a minute.
+JIT_PARAMS = {"timeout": 900}
+
 # UFL orders the two operands of a sum of Constants by their repr, which holds the
 # Constant's global count: "...9)" sorts after "...10)", so the same scene built
 # after 9 or after 10 Constants gives a different expression and a new JIT
@@ -228,7 +232,7 @@ def compile_form(ufl_form, jit_params=None):
     (the Jacobian of dead loads) is found and None returned for it.
     """
     expanded = ufl.algorithms.expand_derivatives(ufl_form)
-    return None if expanded.empty() else dolfinx.fem.form(expanded, jit_params=jit_params or {})
+    return None if expanded.empty() else dolfinx.fem.form(expanded, jit_params={**JIT_PARAMS, **(jit_params or {})})
 
 
 def jit_cache_modules(comm) -> frozenset:

@@ -53,29 +53,59 @@ def rectangle(comm: MPI.Comm, p0, p1, n, diagonal: str = "right"):
     return compat.rectangle_mesh(comm, p0, p1, n, diagonal)
 
 
+class MeshError(ValueError):
+    """A mesh that cannot be built or read (raised on every rank)."""
+
+
 def from_gmsh_script(name: str, comm: MPI.Comm = MPI.COMM_WORLD, **params):
     """Build the parameter mesh of ``meshes/<name>.py`` on rank 0 and distribute it.
 
     The script defines ``build(gmsh, **params)``, which adds 2D entities and
     physical groups to the current gmsh model and meshes it.  Returns
-    ``(mesh, cell_tags, facet_tags)``.
+    ``(mesh, cell_tags, facet_tags, edge names -> facet tags)``.
     """
     path = MESH_SCRIPTS / f"{name}.py"
     if not path.is_file():
-        raise FileNotFoundError(f"no gmsh script {path}")
-    import gmsh
-    if comm.rank == 0:
+        raise MeshError(f"no gmsh script {path}")
+
+    def build(gmsh):
         spec = importlib.util.spec_from_file_location(f"fibershell_mesh_{name}", path)
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
-        gmsh.initialize()
-        gmsh.option.setNumber("General.Terminal", 0)
         gmsh.model.add(name)
         module.build(gmsh, **params)
-        if gmsh.model.mesh.getNodes()[0].size == 0:
-            raise RuntimeError(f"gmsh script {path} produced an empty mesh")
-    names = comm.bcast({gmsh.model.getPhysicalName(1, tag): tag for _, tag in gmsh.model.getPhysicalGroups(1)}
-                       if comm.rank == 0 else None, root=0)
+    return _distribute(build, f"gmsh script {path}", comm)
+
+
+def from_msh_file(path, comm: MPI.Comm = MPI.COMM_WORLD):
+    """Read a gmsh ``.msh`` file (2D, with named physical curves) on rank 0 and
+    distribute it; returns what :func:`from_gmsh_script` returns."""
+    path = Path(path)
+    if not path.is_file():
+        raise MeshError(f"no mesh file {path}")
+    return _distribute(lambda gmsh: gmsh.open(str(path)), f"mesh file {path}", comm)
+
+
+def _distribute(build, label, comm):
+    """Run ``build(gmsh)`` on rank 0, check the result, and distribute the mesh.
+    Errors are raised on every rank (no rank is left waiting)."""
+    import gmsh
+    error, names = None, None
+    if comm.rank == 0:
+        gmsh.initialize()
+        gmsh.option.setNumber("General.Terminal", 0)
+        try:
+            build(gmsh)
+            if gmsh.model.mesh.getNodes()[0].size == 0 or not gmsh.model.getPhysicalGroups(2):
+                error = f"{label} holds no mesh (no nodes, or no physical surface)"
+            names = {gmsh.model.getPhysicalName(1, tag): tag for _, tag in gmsh.model.getPhysicalGroups(1)}
+        except Exception as e:              # gmsh reports unreadable files as plain Exceptions
+            error = f"{label}: {e}"
+        if error:
+            gmsh.finalize()
+    error, names = comm.bcast((error, names), root=0)
+    if error:
+        raise MeshError(error)
     try:
         return (*compat.gmsh_model_to_mesh(gmsh.model, comm, rank=0), names)
     finally:

@@ -355,6 +355,18 @@ class LoadStepper:
         self.x = compat.petsc_vector(problem.state).copy()
         self.history = []   # one dict per converged step
 
+    def _residual_norm(self, t, state) -> float:
+        """|F| at load ``t`` and ``state`` (boundary values imposed)."""
+        p = self.problem
+        p.t.value = t
+        p.update_boundary_values()
+        trial = state.copy()
+        compat.set_bc_values(trial, p.bcs)
+        p._F(self.snes, trial, p.b)
+        norm = p.b.norm()
+        trial.destroy()
+        return norm
+
     def _solve_at(self, t, guess) -> tuple[bool, int]:
         p = self.problem
         p.t.value = t
@@ -382,10 +394,14 @@ class LoadStepper:
         guess = saved.duplicate()
         while t < 1.0 - 1e-12:
             target = min(1.0, t + dt)
-            # Secant predictor: extrapolate the last two converged states to `target`.
+            # Secant predictor: extrapolate the last two converged states to `target`,
+            # unless the last converged state is already closer to equilibrium there
+            # (large rotations: a straight extrapolation of u leaves the circle).
             saved.copy(guess)
             if previous is not None:
                 guess.axpy((target - t) / (t - t_previous), saved - previous)
+                if self._residual_norm(target, guess) > self._residual_norm(target, saved):
+                    saved.copy(guess)
             ok, its = self._solve_at(target, guess)
             if not ok:
                 compat.assign_vector(p.state, saved)   # the SNES callbacks wrote their iterates into it

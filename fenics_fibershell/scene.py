@@ -173,6 +173,20 @@ ENERGY_DEFAULTS = {"K": 0.0, "dilatation": "quadratic", "compression": True, "me
 BOUNDARY_TYPES = ("displacement", "clamped", "symmetry", "traction", "moment")
 
 
+def load_text(text: str, comm=None, stem: str = "scene") -> Scene:
+    """Validate and load scene ``text`` (e.g. a stored scene edited by a script):
+    rank 0 writes it to a temporary file, which every rank then reads."""
+    import tempfile
+    from mpi4py import MPI
+    comm = comm or MPI.COMM_WORLD
+    path = None
+    if comm.rank == 0:
+        with tempfile.NamedTemporaryFile("w", prefix=f"{stem}-", suffix=".toml", delete=False) as handle:
+            handle.write(text)
+        path = handle.name
+    return load(comm.bcast(path, root=0))
+
+
 def load(path) -> Scene:
     """Read and validate the scene file ``path``."""
     path = Path(path)
@@ -213,8 +227,16 @@ def load(path) -> Scene:
             raise SceneError(path, "geometry.mesh", f"no gmsh script {script}")
         g.get("options", dict, default={})
         edge_names = g.get("edges", list, required=True)
+    elif mesh.startswith("msh:"):
+        msh = (path.parent / mesh[4:]).resolve()
+        if not msh.is_file():
+            raise SceneError(path, "geometry.mesh", f"no mesh file {msh}")
+        if msh.stat().st_size == 0:
+            raise SceneError(path, "geometry.mesh", f"mesh file {msh} is empty")
+        edge_names = g.get("edges", list, required=True)
     else:
-        raise SceneError(path, "geometry.mesh", f"must be 'rectangle' or 'gmsh:<script in meshes/>', got {mesh!r}")
+        raise SceneError(path, "geometry.mesh", "must be 'rectangle', 'gmsh:<script in meshes/>' or "
+                         f"'msh:<.msh file, relative to the scene>', got {mesh!r}")
     g.get("map", str, default="plane", choices=("plane", "polar", "cylinder", "sphere", "linear"))
     if out["geometry"]["map"] in ("cylinder", "sphere"):
         g.get("radius", float, required=True, check=positive)

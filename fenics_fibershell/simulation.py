@@ -32,7 +32,13 @@ def build_mesh(scene: Scene, comm):
         mesh = geometry.rectangle(comm, p0, p1, g["cells"], g["diagonal"])
         tags = compat.tag_rectangle_edges(mesh, p0, p1)
         return mesh, tags, {"left": 1, "right": 2, "bottom": 3, "top": 4}
-    mesh, _, tags, names = geometry.from_gmsh_script(g["mesh"][5:], comm, **g["options"])
+    try:
+        if g["mesh"].startswith("msh:"):
+            mesh, _, tags, names = geometry.from_msh_file(scene.path.parent / g["mesh"][4:], comm)
+        else:
+            mesh, _, tags, names = geometry.from_gmsh_script(g["mesh"][5:], comm, **g["options"])
+    except geometry.MeshError as e:
+        raise SceneError(scene.path, "geometry.mesh", str(e)) from None
     missing = [e for e in g["edges"] if e not in names]
     if missing:
         raise SceneError(scene.path, "geometry.edges", f"the mesh has no edge(s) {missing} (it has {sorted(names)})")

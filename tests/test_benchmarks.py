@@ -1,8 +1,6 @@
 """The verify benchmarks as regression tests, the pure-bending convergence order,
 and the nominal K_g measure breaking the homogeneous annulus state."""
 import math
-import re
-from pathlib import Path
 
 import pytest
 from mpi4py import MPI
@@ -10,6 +8,7 @@ from mpi4py import MPI
 from fenics_fibershell import verify
 from fenics_fibershell.scene import load
 from fenics_fibershell.simulation import Simulation
+from scenes import variant as scene_variant
 
 comm = MPI.COMM_WORLD
 
@@ -19,17 +18,6 @@ def test_benchmark(case):
     row = verify.check_case(case, comm)
     assert row["status"] == "ok"
     assert row["rel_error"] <= case.rtol, f"{row['quantity']} at t = {row['t']}: {row['rel_error']:.2e}"
-
-
-def scene_variant(tmp_path, name, **replacements):
-    """Copy a benchmark scene with some lines replaced (regex -> text)."""
-    text = (verify.BENCHMARKS / name).read_text()
-    for pattern, new in replacements.items():
-        text, n = re.subn(pattern, new.replace("\\", "\\\\"), text, flags=re.M)
-        assert n == 1, pattern
-    path = tmp_path / f"{comm.rank}-{Path(name).name}"
-    path.write_text(text)
-    return path
 
 
 def test_pure_bending_converges_at_second_order_with_p2(tmp_path):

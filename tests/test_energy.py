@@ -22,32 +22,26 @@ def setting():
     return mesh, Kinematics(X, u, [direction], hessian_variable=True)
 
 
-@pytest.mark.parametrize("measure", MEASURES)
-@pytest.mark.parametrize("mode", MODES)
-def test_closed_form_double_force(setting, check, mode, measure):
+BENDING = [(mode, measure) for mode in MODES for measure in MEASURES]
+OTHER_SECOND_ORDER = {
+    "koiter": lambda kin: energy.koiter(kin, 5.0, 0.3, 1.0),
+    "director_gradient": lambda kin: energy.director_gradient_bending(kin, 0, [[1.3, 0.4], [0.4, 0.9]], "f"),
+}
+
+
+@pytest.mark.parametrize("term", [f"{a}/{b}" for a, b in BENDING] + list(OTHER_SECOND_ORDER))
+def test_closed_form_double_force(setting, check, term):
+    """Every second-order term's closed-form P against UFL's derivative of its W."""
     mesh, kin = setting
-    effect = energy.fibre_bending(kin.fibres[0], mode, 1.3, measure, "f")
+    if term in OTHER_SECOND_ORDER:
+        effect = OTHER_SECOND_ORDER[term](kin)
+    else:
+        mode, measure = term.split("/")
+        effect = energy.fibre_bending(kin.fibres[0], mode, 1.3, measure, "f")
     _, v = postprocess.evaluate(mesh, {"P": effect.P, "dW/dG": ufl.diff(effect.W, kin.G)})
     sym = lambda P: 0.5 * (P + P.transpose(0, 1, 3, 2))      # only sym(P) meets nu (x) nu
-    check(f"P ({mode}, {measure})", sym(v["P"]), sym(v["dW/dG"]), rtol=1e-12)
+    check(f"P ({term})", sym(v["P"]), sym(v["dW/dG"]), rtol=1e-12)
     assert postprocess.global_max(comm, np.abs(v["P"])) > 1e-3
-
-
-def test_koiter_double_force(setting, check):
-    mesh, kin = setting
-    effect = energy.koiter(kin, 5.0, 0.3, 0.1)
-    _, v = postprocess.evaluate(mesh, {"P": effect.P, "dW/dG": ufl.diff(effect.W, kin.G)})
-    sym = lambda P: 0.5 * (P + P.transpose(0, 1, 3, 2))
-    check("P (koiter)", sym(v["P"]), sym(v["dW/dG"]), rtol=1e-12)
-
-
-def test_director_gradient_double_force(setting, check):
-    """The director-gradient route's closed-form P, with a full structural matrix H."""
-    mesh, kin = setting
-    effect = energy.director_gradient_bending(kin, 0, [[1.3, 0.4], [0.4, 0.9]], "f")
-    _, v = postprocess.evaluate(mesh, {"P": effect.P, "dW/dG": ufl.diff(effect.W, kin.G)})
-    sym = lambda P: 0.5 * (P + P.transpose(0, 1, 3, 2))
-    check("P (director gradient)", sym(v["P"]), sym(v["dW/dG"]), rtol=1e-12)
 
 
 def test_director_gradient_reduces_to_nominal_geodesic(setting, check):

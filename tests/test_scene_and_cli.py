@@ -67,6 +67,70 @@ def test_bad_scene_gives_one_clear_error(tmp_path, label, text, key, message):
     assert err.value.key == key
 
 
+@pytest.mark.parametrize("label,text,key,message", BAD, ids=[b[0] for b in BAD])
+def test_cli_exits_2_with_one_message_and_no_output(tmp_path, capsys, label, text, key, message):
+    path = write(tmp_path, text)
+    out = shared_dir(tmp_path) / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    if comm.rank == 0:
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0] and str(path) in err[0], err
+    assert not out.exists()
+
+
+MSH_SCENE = BIAXIAL.replace('mesh = "rectangle"\ncorners = [[0.0, 0.0], [2.0, 1.0]]\ncells = [4, 2]',
+                            'mesh = "msh:sheet.msh"\nedges = ["left", "right", "bottom", "top"]')
+
+
+@pytest.mark.parametrize("content,message", [(None, "no mesh file"), ("", "is empty")])
+def test_mesh_file_missing_or_empty(tmp_path, content, message):
+    folder = shared_dir(tmp_path)
+    if content is not None and comm.rank == 0:
+        (folder / "sheet.msh").write_text(content)
+    path = write(tmp_path, MSH_SCENE)
+    with pytest.raises(SceneError, match=message) as err:
+        load(path)
+    assert err.value.key == "geometry.mesh"
+
+
+def test_mesh_file_unreadable_is_a_scene_error_on_every_rank(tmp_path):
+    """A file gmsh cannot read fails on rank 0; every rank raises the same error."""
+    from fenics_fibershell.simulation import Simulation
+    folder = shared_dir(tmp_path)
+    if comm.rank == 0:
+        (folder / "sheet.msh").write_text("not a mesh\n")
+    path = write(tmp_path, MSH_SCENE)
+    with pytest.raises(SceneError, match="geometry.mesh: mesh file") as err:
+        Simulation(load(path), comm, log=lambda m: None)
+    assert err.value.key == "geometry.mesh"
+
+
+def test_mesh_file_read_and_run(tmp_path):
+    """A .msh file written by gmsh (the rectangle with named edges) runs the
+    biaxial benchmark to its reference."""
+    import gmsh
+    folder = shared_dir(tmp_path)
+    if comm.rank == 0:
+        gmsh.initialize()
+        gmsh.option.setNumber("General.Terminal", 0)
+        occ = gmsh.model.occ
+        occ.addRectangle(0, 0, 0, 2, 1)
+        occ.synchronize()
+        gmsh.model.addPhysicalGroup(2, [1], 1)
+        for tag, (name, curve) in enumerate((("bottom", 1), ("right", 2), ("top", 3), ("left", 4)), start=1):
+            gmsh.model.addPhysicalGroup(1, [curve], tag)
+            gmsh.model.setPhysicalName(1, tag, name)
+        gmsh.option.setNumber("Mesh.MeshSizeMax", 0.5)
+        gmsh.model.mesh.generate(2)
+        gmsh.write(str(folder / "sheet.msh"))
+        gmsh.finalize()
+    from fenics_fibershell.simulation import Simulation
+    scene = load(write(tmp_path, MSH_SCENE))
+    result = Simulation(scene, comm, log=lambda m: None).run()
+    F1 = verify.biaxial_reference(scene, 1.0)["F1"]
+    assert result["status"] == "ok" and abs(result["outputs"]["F1"] / F1 - 1) < 1e-8
+
+
 def test_missing_scene_file(tmp_path):
     with pytest.raises(SceneError, match="no such scene file"):
         load(shared_dir(tmp_path) / "absent.toml")

@@ -1,0 +1,211 @@
+"""# Bias extension: three shear zones, and the width in-plane bending gives them
+
+A ``W x H = 1 x 2`` fabric with inextensible fibres at ±45° is clamped on its
+short edges and pulled by ``d`` (scene ``demos/bias_extension/bias_extension.toml``).
+A pin-jointed net of inextensible fibres predicts three zones:
+
+* **A**, the centre, where neither family reaches a clamp, sheared by
+  ``gamma = 90° - 2 acos((D + d) / (sqrt(2) D))``, ``D = H - W``;
+* **B**, at the sides, where one family reaches a clamp: ``gamma / 2``;
+* **C**, the triangles at the clamps: undeformed.
+
+The net has no length scale, so its zone boundaries are sharp.  In-plane fibre
+bending ``beta_g`` gives them a width of its own, which converges under mesh
+refinement; without it the computed boundary layer is as wide as the mesh allows
+and shrinks with ``h``, while Newton still converges at every step.
+
+Run ``python3 demos/bias_extension/study.py --out results/bias_extension``
+(``--quick`` for two meshes; also under ``mpirun -n 2``).  It writes
+``bias_extension.json``, ``force_displacement.png``, ``shear_maps.png`` and
+``profiles.png``.
+"""
+import argparse
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+from mpi4py import MPI
+
+from fenics_fibershell import postprocess
+from fenics_fibershell.scene import load_text
+from fenics_fibershell.simulation import Simulation
+
+comm = MPI.COMM_WORLD
+HERE = Path(__file__).resolve().parent
+SCENE = HERE / "bias_extension.toml"
+W, H = 1.0, 2.0
+MARGIN = 0.1            # distance kept from the zone boundaries when averaging a zone
+
+
+# ## The pin-jointed net
+def pin_jointed_shear(d, width=W, height=H):
+    """Shear angle (degrees) of the central zone of a pin-jointed net pulled by ``d``."""
+    D = height - width
+    return 90.0 - 2.0 * math.degrees(math.acos((D + d) / (math.sqrt(2.0) * D)))
+
+
+def zones(xi, margin=MARGIN):
+    """Zone label A, B, C (or '' within ``margin`` of a boundary) of reference points
+    ``xi`` of the 1 x 2 sheet.  The +45° fibre through (x, y) reaches a clamp iff
+    ``x - y`` lies in [0, 1] (bottom) or [-2, -1] (top); the -45° one iff ``x + y``
+    lies in [0, 1] or [2, 3]."""
+    s, r = xi[:, 0] - xi[:, 1], xi[:, 0] + xi[:, 1]
+    inside = lambda v, a, b: (v > a + margin) & (v < b - margin)
+    plus_hits, plus_free = inside(s, 0, 1) | inside(s, -2, -1), inside(s, -1, 0)
+    minus_hits, minus_free = inside(r, 0, 1) | inside(r, 2, 3), inside(r, 1, 2)
+    label = np.full(len(xi), "", dtype="<U1")
+    label[plus_free & minus_free] = "A"
+    label[(plus_free & minus_hits) | (plus_hits & minus_free)] = "B"
+    label[plus_hits & minus_hits] = "C"
+    return label
+
+
+def samples(sim, lattice=8):
+    """Reference points, current positions and shear angle (degrees), all ranks."""
+    xi, v = postprocess.evaluate(sim.mesh, {"gamma": sim.kin.shear_angle(0, 1), "x": sim.kin.current.x},
+                                 points=postprocess.triangle_lattice(lattice))
+    return (postprocess.gather(comm, xi), postprocess.gather(comm, v["x"]),
+            np.degrees(postprocess.gather(comm, v["gamma"])))
+
+
+def zone_means(xi, gamma):
+    label = zones(xi)
+    return {z: float(np.mean(gamma[label == z])) for z in "ABC"}
+
+
+def transition_profile(xi, gamma, half_length=0.12, reach=0.35, bins=70):
+    """Shear angle against the signed distance ``sigma`` (reference) across the
+    A-B boundary ``x + y = 1`` near its midpoint (0.25, 0.75): bin means."""
+    sigma = (xi[:, 0] + xi[:, 1] - 1.0) / math.sqrt(2.0)
+    along = (xi[:, 0] - xi[:, 1] + 0.5) / math.sqrt(2.0)
+    keep = (np.abs(along) < half_length) & (np.abs(sigma) < reach)
+    edges = np.linspace(-reach, reach, bins + 1)
+    index = np.digitize(sigma[keep], edges) - 1
+    centres, means = [], []
+    for k in range(bins):
+        values = gamma[keep][index == k]
+        if values.size:
+            centres.append(0.5 * (edges[k] + edges[k + 1]))
+            means.append(values.mean())
+    return np.array(centres), np.array(means)
+
+
+def transition_width(sigma, gamma, plateau=0.1):
+    """10-90% width (reference length) of the rise from zone B to zone A, with the
+    plateaus taken within ``plateau`` of the ends of the profile."""
+    low = gamma[sigma < sigma[0] + plateau].mean()
+    high = gamma[sigma > sigma[-1] - plateau].mean()
+    phi = np.maximum.accumulate((gamma - low) / (high - low))   # monotone for interpolation
+    lo, hi = np.interp([0.1, 0.9], phi + 1e-12 * np.arange(len(phi)), sigma)
+    return float(hi - lo)
+
+
+STIFF_FIBRES = '[[energy]]\nterm = "fibre_stretch"\nfibres = ["warp", "weft"]\neps_L = 100.0\n'
+
+
+def scene_with(cells=None, beta_g=None, steps=None, stiff=False):
+    """The scene with its mesh, in-plane bending and steps changed (rank 0 writes);
+    ``stiff`` replaces the inextensibility constraint by fibre stretching with
+    ``eps_L / eps_a = 1e4``."""
+    text = SCENE.read_text()
+    if stiff:
+        block = '[[energy]]\nterm = "inextensible"\nfibres = ["warp", "weft"]\nmethod = "multiplier"\n'
+        assert block in text
+        text = text.replace(block, STIFF_FIBRES)
+    if cells is not None:
+        text = re.sub(r"^cells = .*$", f"cells = [{cells}, {2 * cells}]", text, count=1, flags=re.M)
+    if beta_g is not None:
+        # beta_g = 0 leaves the term out: nothing of it is built or compiled
+        block = r'\[\[energy\]\]\nterm = "fibre_bending"\nfibres = \["warp", "weft"\]\nmode = "geodesic"\nbeta = .*\n'
+        text = re.sub(block, "" if beta_g == 0 else
+                      f'[[energy]]\nterm = "fibre_bending"\nfibres = ["warp", "weft"]\nmode = "geodesic"\n'
+                      f'beta = {beta_g!r}\n', text, count=1)
+    if steps is not None:
+        text = re.sub(r"^steps = .*$", f"steps = {steps}", text, count=1, flags=re.M)
+    return load_text(text, comm)
+
+
+def run_case(cells, beta_g, log=lambda m: None, stiff=False):
+    """One bias-extension run: its result, zone means, profile and width."""
+    scene = scene_with(cells=cells, beta_g=beta_g, stiff=stiff)
+    sim = Simulation(scene, comm, log=log)
+    result = sim.run()
+    xi, x, gamma = samples(sim)
+    sigma, profile = transition_profile(xi, gamma)
+    d = scene["parameters"]["d"]
+    return {"cells": cells, "h": W / cells, "beta_g": beta_g, "fibres": "stiff" if stiff else "inextensible",
+            "status": result["status"], "dofs": result["dofs"],
+            "newton_iterations": result["newton_iterations"], "steps": result["steps"],
+            "d": [d * t for t in result["series"]["t"]], "force": result["series"]["force"],
+            "gamma_pin_jointed": pin_jointed_shear(d), "zones": zone_means(xi, gamma),
+            "width": transition_width(sigma, profile), "profile": [sigma.tolist(), profile.tolist()],
+            "finite": bool(np.all(np.isfinite(gamma))), "timings_s": result["timings_s"]}, (x, gamma)
+
+
+def main():
+    parser = argparse.ArgumentParser(description="bias extension: shear zones and their width")
+    parser.add_argument("--out", default="results/bias_extension")
+    parser.add_argument("--quick", action="store_true", help="two meshes instead of four")
+    parser.add_argument("--beta-g", type=float, default=1e-4)
+    args = parser.parse_args()
+    log = (lambda m: print(m, flush=True)) if comm.rank == 0 else (lambda m: None)
+    meshes = (8, 16) if args.quick else (8, 12, 16, 24)
+    runs, maps = [], {}
+    for beta_g in (args.beta_g, 0.0):
+        for cells in meshes:
+            log(f"bias extension: beta_g = {beta_g:g}, {cells} x {2 * cells} cells")
+            row, field = run_case(cells, beta_g, log)
+            runs.append(row)
+            maps[(beta_g, cells)] = field
+            z = row["zones"]
+            log(f"  zones A/B/C: {z['A']:.2f}/{z['B']:.2f}/{z['C']:.2f} deg (net: {row['gamma_pin_jointed']:.2f}/"
+                f"{row['gamma_pin_jointed'] / 2:.2f}/0); transition width {row['width']:.4f}")
+    for beta_g in (args.beta_g, 0.0):            # strong, extensible fibres: eps_L / eps_a = 1e4
+        log(f"bias extension, stiff fibres: beta_g = {beta_g:g}, {meshes[-1]} x {2 * meshes[-1]} cells")
+        row, _ = run_case(meshes[-1], beta_g, log, stiff=True)
+        runs.append(row)
+        z = row["zones"]
+        log(f"  zones A/B/C: {z['A']:.2f}/{z['B']:.2f}/{z['C']:.2f} deg; transition width {row['width']:.4f}")
+    with postprocess.atomic_directory(args.out, comm) as out:
+        postprocess.write_json(out / "bias_extension.json", {"runs": runs}, comm)
+        if comm.rank == 0:
+            plot(runs, maps, out)
+    log(f"wrote {args.out}")
+
+
+def plot(runs, maps, out):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def curves(xy, xlabel, ylabel, name):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for r in runs:
+            ax.plot(*xy(r), "-" if r["beta_g"] else "--", label=f"{r['fibres']}, beta_g={r['beta_g']:g}, h={r['h']:.3f}")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out / name, dpi=120)
+        plt.close(fig)
+
+    curves(lambda r: (r["d"], r["force"]), "extension d", "force on the moving clamp", "force_displacement.png")
+    curves(lambda r: (r["profile"][0], np.abs(r["profile"][1])),
+           "signed distance from the A-B boundary, towards A (reference)", "|shear angle| (deg)", "profiles.png")
+    keys = [k for k in maps if k[1] == max(c for _, c in maps)]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4 * len(keys), 5))
+    for ax, key in zip(np.atleast_1d(axes), keys):
+        x, gamma = maps[key]
+        levels = np.linspace(0.0, 1.25 * runs[0]["gamma_pin_jointed"], 26)
+        tc = ax.tricontourf(x[:, 0], x[:, 1], np.clip(np.abs(gamma), 0, levels[-1]), levels=levels, cmap="viridis")
+        fig.colorbar(tc, ax=ax, label="|shear angle| (deg)")
+        ax.set_aspect("equal")
+        ax.set_title(f"beta_g = {key[0]:g}, {key[1]} x {2 * key[1]} cells")
+    fig.tight_layout()
+    fig.savefig(out / "shear_maps.png", dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    main()

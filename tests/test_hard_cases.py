@@ -1,0 +1,174 @@
+"""Hard cases stay numerically stable: stiff fibres, fibres that buckle in
+compression, a strip rolled into a full circle, a load step too large for
+Newton, a moment close to the limit load, and the bias-extension test."""
+import importlib.util
+import math
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fenics_fibershell import verify
+from fenics_fibershell.scene import load
+from fenics_fibershell.simulation import Simulation
+from scenes import variant as scene_variant
+
+comm = MPI.COMM_WORLD
+quiet = dict(log=lambda m: None)
+
+
+def variant(tmp_path, name, **replacements):
+    return load(scene_variant(tmp_path, name, **replacements))
+
+
+@pytest.mark.parametrize("ratio", [1e2, 1e4, 1e6])
+def test_stiff_fibres_converge_to_the_exact_biaxial_forces(tmp_path, ratio):
+    """eps_L / mu up to 1e6: Newton converges at every step and the reactions
+    still match (e:eg4_sol) to 1e-7 (the secant predictor is exact here, so
+    measured: 5 iterations for the first step, then 1-2, at every ratio;
+    largest error 1.5e-10, 2.0e-10, 2.1e-10)."""
+    scene = variant(tmp_path, "biaxial.toml", **{r"^eps_L = 10.0$": f"eps_L = {ratio!r}"})
+    result = Simulation(scene, comm, **quiet).run()
+    assert result["status"] == "ok" and max(result["newton_iterations"]) <= 8
+    for k, t in enumerate(result["series"]["t"][1:], start=1):
+        ref = verify.biaxial_reference(scene, t)
+        for name in ("F1", "F2"):
+            assert abs(result["series"][name][k] / ref[name] - 1) < 1e-7, (name, t)
+
+
+@pytest.mark.parametrize("compression", [True, False])
+def test_fibres_switched_off_in_compression(tmp_path, compression):
+    """Warp along x stretched to 1.3, weft along y compressed to 0.9; the weft's
+    energy is off for Lambda < 1 when compression = false (a kink in W at
+    Lambda = 1, crossed at the first step).  Reactions from the energy:
+    F1 = H [mu (l - 1/l) + eps_L/2 (l^2 - 1) l], F2 = L [mu (h - 1/h) + c eps_L/2 (h^2 - 1) h],
+    c = 1 with compression, 0 without."""
+    scene = variant(tmp_path, "biaxial.toml", **{
+        r'^direction = \["L", "H"\]$': "direction = [1.0, 0.0]",
+        r'^direction = \["L", "-H"\]$': "direction = [0.0, 1.0]",
+        r"^lam_h = 1.1$": "lam_h = 0.9",
+        r'^fibres = \["warp", "weft"\]\neps_L = 10.0$':
+            f'fibres = ["warp", "weft"]\neps_L = 10.0\ncompression = {str(compression).lower()}'})
+    result = Simulation(scene, comm, **quiet).run()
+    assert result["status"] == "ok"
+    p, mu, eps_L = scene["parameters"], 1.0, 10.0
+    for k, t in enumerate(result["series"]["t"][1:], start=1):
+        l, h = 1 + (p["lam_l"] - 1) * t, 1 + (p["lam_h"] - 1) * t
+        F1 = p["H"] * (mu * (l - 1 / l) + eps_L / 2 * (l * l - 1) * l)
+        F2 = p["L"] * (mu * (h - 1 / h) + compression * eps_L / 2 * (h * h - 1) * h)
+        assert abs(result["series"]["F1"][k] / F1 - 1) < 1e-9
+        assert abs(result["series"]["F2"][k] / F2 - 1) < 1e-9
+
+
+def tip_exact(t, L=10.0):
+    phi = 2 * math.pi * t
+    return L * (math.sin(phi) / phi - 1), L * (1 - math.cos(phi)) / phi
+
+
+def test_cantilever_rolls_into_a_full_circle_in_eight_steps():
+    """Sze, Liu & Lo's end-moment cantilever (Koiter, P3, 16 x 1 cells): 45 degrees
+    of rotation per step; the tip follows the exact circle to 1e-3 L at every step
+    (measured 2.9e-4 L, at t = 1) and the clamp holds the applied couple M_max t b
+    (measured 5e-6).  Newton takes 12-13 iterations per step."""
+    scene = load(verify.BENCHMARKS / "cantilever_roll.toml")
+    result = Simulation(scene, comm, **quiet).run()
+    assert result["status"] == "ok" and len(result["steps"]) == 8
+    s, M_max = result["series"], scene["parameters"]["M_max"]
+    for k, t in enumerate(s["t"][1:], start=1):
+        u, w = tip_exact(t)
+        assert abs(s["tip_u"][k] - u) < 1e-2 and abs(s["tip_w"][k] - w) < 1e-2, t
+        assert abs(s["clamp_moment"][k] / (M_max * t) - 1) < 1e-4, t
+
+
+def test_one_step_too_large_is_recovered_by_step_cutting(tmp_path):
+    """The full circle asked for in one step: Newton diverges, the step is halved
+    twice and the run ends at the same state (measured: 4 steps of 21 iterations)."""
+    scene = variant(tmp_path, "cantilever_roll.toml", **{r"^steps = 8$": "steps = 1"})
+    result = Simulation(scene, comm, **quiet).run()
+    assert result["status"] == "ok" and len(result["steps"]) > 1
+    u, w = tip_exact(1.0)
+    assert abs(result["outputs"]["tip_u"] - u) < 1e-2 and abs(result["outputs"]["tip_w"] - w) < 1e-2
+
+
+def test_pure_bending_close_to_the_limit_moment(tmp_path):
+    """M_ext^2 = 0.996 mu beta / 4: lam_l = sqrt(1/2 + sqrt(1/4 - M^2/(mu beta)))
+    is near its fold at 1/sqrt(2), where d lam_l / d M is unbounded.  Newton
+    converges with step cutting; the mesh error is amplified (measured H 4.8e-4,
+    lam_l 1.5e-4, against 4.4e-6 at M^2 = 0.36 mu beta / 4)."""
+    scene = variant(tmp_path, "pure_bending.toml", **{r"^M_max = 0.3$": "M_max = 0.499"})
+    result = Simulation(scene, comm, **quiet).run()
+    assert result["status"] == "ok"
+    ref = verify.pure_bending_reference(scene, 1.0)
+    assert abs(result["outputs"]["H"] / ref["H"] - 1) < 1e-3
+    assert abs(result["outputs"]["lam_l"] / ref["lam_l"] - 1) < 3e-4
+
+
+def bias_study():
+    spec = importlib.util.spec_from_file_location("bias_study", verify.BENCHMARKS.parent / "bias_extension" / "study.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def bias_runs():
+    """Bias extension to gamma = 39.7 degrees (pin-jointed net), inextensible
+    fibres, on 8 x 16 and 12 x 24 cells, with and without in-plane bending."""
+    study = bias_study()
+    return study, {(beta, cells): study.run_case(cells, beta)[0] for beta in (1e-4, 0.0) for cells in (8, 12)}
+
+
+@pytest.mark.parametrize("beta_g", [1e-4, 0.0])
+def test_bias_extension_converges_at_every_step_without_nan(bias_runs, beta_g):
+    _, runs = bias_runs
+    for cells in (8, 12):
+        r = runs[(beta_g, cells)]
+        assert r["status"] == "ok" and r["finite"], (beta_g, cells)
+        assert abs(r["d"][-1] - 0.28) < 1e-12
+        assert all(np.isfinite(r["force"])) and r["force"][-1] > 0
+        if beta_g == 0.0:                       # not a single failed Newton attempt
+            assert len(r["steps"]) == 16, r["steps"]
+
+
+def test_bias_extension_with_stiff_extensible_fibres(bias_runs):
+    """eps_L / eps_a = 1e4 instead of the constraint, no in-plane bending: Newton
+    converges at every step without a cut, the three zones form, and the central
+    zone is within 3% of the pin-jointed net already on 8 x 16 cells (measured
+    39.25 degrees, 1.1% low; 38.91 on 24 x 48).  The multiplier version is stiffer
+    on coarse meshes (35.40 degrees on 8 x 16) and approaches the net at first order."""
+    study, _ = bias_runs
+    stiff, _ = study.run_case(8, 0.0, stiff=True)
+    assert stiff["status"] == "ok" and stiff["finite"] and len(stiff["steps"]) == 16
+    z = {k: abs(v) for k, v in stiff["zones"].items()}
+    assert abs(z["B"] / z["A"] - 0.5) < 0.02 and z["C"] < 0.02 * z["A"]
+    assert abs(z["A"] / study.pin_jointed_shear(0.28) - 1) < 0.03
+
+
+def test_bias_extension_three_zones_and_the_pin_jointed_net(bias_runs):
+    """Zones A, B, C shear by gamma, gamma/2 and 0 (measured B/A = 0.493-0.498,
+    |C| < 0.4 deg).  Without in-plane bending the central zone approaches the net's
+    39.67 degrees as h -> 0 at first order (35.40, 36.54, 37.21 degrees on h = 1/8,
+    1/12, 1/16); the linear extrapolation from h = 1/8 and 1/12 lands at 38.8, within
+    3% of the net."""
+    study, runs = bias_runs
+    for (beta, cells), r in runs.items():
+        z = {k: abs(v) for k, v in r["zones"].items()}
+        assert abs(z["B"] / z["A"] - 0.5) < 0.02, (beta, cells, z)
+        assert z["C"] < 0.02 * z["A"], (beta, cells, z)
+    coarse, fine = (abs(runs[(0.0, c)]["zones"]["A"]) for c in (8, 12))
+    extrapolated = fine + (fine - coarse) * (1 / 12) / (1 / 8 - 1 / 12)
+    net = study.pin_jointed_shear(0.28)
+    assert coarse < fine < net
+    assert abs(extrapolated / net - 1) < 0.03
+
+
+def test_bias_extension_transition_width(bias_runs):
+    """In-plane bending beta_g = 1e-4 gives the A-B boundary a width of its own:
+    0.206 and 0.191 on h = 1/8 and 1/12 (0.190 and 0.183 on 1/16 and 1/24, see
+    docs/hard-cases.md).  Without it the width follows the mesh: about one cell
+    (0.121, 0.083; ratio 0.69 for h ratio 0.67)."""
+    _, runs = bias_runs
+    w = {(beta, cells): runs[(beta, cells)]["width"] for beta, cells in runs}
+    assert abs(w[(1e-4, 12)] / w[(1e-4, 8)] - 1) < 0.1
+    assert abs(w[(0.0, 12)] / w[(0.0, 8)] - 8 / 12) < 0.1
+    assert w[(0.0, 12)] < 0.5 * w[(1e-4, 12)]
