@@ -17,6 +17,7 @@ import dolfinx
 import dolfinx.fem
 import dolfinx.jit
 import dolfinx.fem.petsc
+import dolfinx.geometry
 import dolfinx.io
 import dolfinx.io.gmshio
 import dolfinx.mesh
@@ -193,6 +194,18 @@ def edge_and_layer_dofs(V, facet_tags, tag: int):
     edge = [dolfinx.fem.locate_dofs_topological(V.sub(k), tdim - 1, facets) for k in range(3)]
     layer = [dolfinx.fem.locate_dofs_topological(V.sub(k), tdim, cells) for k in range(3)]
     return np.hstack(edge), np.hstack(layer)
+
+
+def point_value(function, point) -> np.ndarray | None:
+    """Value of ``function`` at the parameter point ``point`` (2 coordinates), from
+    the lowest rank whose cells hold it; None on every rank if none does."""
+    mesh = function.function_space.mesh
+    x = np.array([[point[0], point[1], 0.0]])
+    tree = dolfinx.geometry.BoundingBoxTree(mesh, mesh.topology.dim)
+    cells = dolfinx.geometry.compute_colliding_cells(mesh, dolfinx.geometry.compute_collisions(tree, x), x)
+    local = function.eval(x, cells.links(0)[:1]) if len(cells.links(0)) else None
+    values = mesh.comm.allgather(local)
+    return next((v for v in values if v is not None), None)
 
 
 def owned_dot(comm, x, y, owned: int) -> float:

@@ -80,6 +80,14 @@ class _Table:
         self.out[key] = value
         return value
 
+    def numbers(self, key, count: int, what: str) -> list:
+        """A required list of ``count`` finite numbers; ``what`` describes it in the error."""
+        values = self.get(key, list, required=True)
+        if len(values) != count or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                           and math.isfinite(v) for v in values):
+            raise SceneError(self.path, self.name(key), f"must be {what}, got {values!r}")
+        return values
+
     def sub(self, key, default=None):
         table = self.table.get(key, {} if default is None else default)
         out = {}
@@ -389,47 +397,45 @@ def load(path) -> Scene:
 
     o = top.sub("output")
     o.get("vtk", bool, default=True)
-    for kind in ("reaction", "edge_average"):
+
+    def output_items(kind):
+        """Each table of the list ``output.<kind>``, with its name read; its
+        resolved keys replace it once the caller is done with it."""
         items = o.get(kind, list, default=[])
         for k, item in enumerate(items):
-            io_: dict = {}
-            it = _Table(path, f"output.{kind}[{k}]", item, io_)
+            fields: dict = {}
+            it = _Table(path, f"output.{kind}[{k}]", item, fields)
             it.get("name", str, required=True)
-            edge = it.get("edge", str, required=True)
-            if edge not in edge_names:
-                raise SceneError(path, f"output.{kind}[{k}].edge", f"unknown edge {edge!r} (this mesh has: {', '.join(edge_names)})")
-            it.get("component", str, required=True, choices=tuple(EDGE_COMPONENTS))
+            yield it
             it.finish()
-            items[k] = io_
-    moments = o.get("reaction_moment", list, default=[])
-    for k, item in enumerate(moments):
-        io_ = {}
-        it = _Table(path, f"output.reaction_moment[{k}]", item, io_)
-        it.get("name", str, required=True)
+            items[k] = fields
+
+    def mesh_edge(it):
         edge = it.get("edge", str, required=True)
         if edge not in edge_names:
-            raise SceneError(path, f"output.reaction_moment[{k}].edge",
-                             f"unknown edge {edge!r} (this mesh has: {', '.join(edge_names)})")
-        for key in ("axis", "point"):
-            vec = it.get(key, list, required=True)
-            if len(vec) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vec):
-                raise SceneError(path, f"output.reaction_moment[{k}].{key}", "must be three numbers [x, y, z]")
-            for v in vec:
-                finite(f"output.reaction_moment[{k}].{key}", v)
-        if not any(io_["axis"]):
-            raise SceneError(path, f"output.reaction_moment[{k}].axis", "must not be zero")
-        it.finish()
-        moments[k] = io_
-    averages = o.get("average", list, default=[])
+            raise SceneError(path, it.name("edge"), f"unknown edge {edge!r} (this mesh has: {', '.join(edge_names)})")
+
+    for kind in ("reaction", "edge_average"):
+        for it in output_items(kind):
+            mesh_edge(it)
+            it.get("component", str, required=True, choices=tuple(EDGE_COMPONENTS))
+    for it in output_items("point"):
+        xy = it.numbers("point", 2, "two finite parameter coordinates [x, y]")
+        if mesh == "rectangle":
+            (x0, y0), (x1, y1) = out["geometry"]["corners"]
+            if not (x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1):
+                raise SceneError(path, it.name("point"), f"{xy} lies outside the rectangle {[[x0, y0], [x1, y1]]}")
+        it.get("component", str, required=True, choices=tuple(EDGE_COMPONENTS))
+    for it in output_items("reaction_moment"):
+        mesh_edge(it)
+        axis = it.numbers("axis", 3, "three finite numbers [x, y, z]")
+        it.numbers("point", 3, "three finite numbers [x, y, z]")
+        if not any(axis):
+            raise SceneError(path, it.name("axis"), "must not be zero")
     valid = list(QUANTITIES) + [f"{q}[{n}]" for q in FIBRE_QUANTITIES for n in names] + (
         ["shear_angle"] if len(names) >= 2 else [])
-    for k, item in enumerate(averages):
-        io_ = {}
-        it = _Table(path, f"output.average[{k}]", item, io_)
-        it.get("name", str, required=True)
+    for it in output_items("average"):
         it.get("quantity", str, required=True, choices=valid)
-        it.finish()
-        averages[k] = io_
     o.finish()
     top.finish()
     return Scene(path, out)

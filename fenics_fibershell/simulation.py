@@ -175,6 +175,9 @@ class Simulation:
                                  f"edge {r['edge']!r} has no support (displacement, clamped or symmetry) "
                                  "whose reaction moment could be read")
             p.track_reaction_moment(r["edge"])
+        for k, r in enumerate(out["point"]):
+            if compat.point_value(p.displacement(), r["point"]) is None:
+                raise SceneError(self.scene.path, f"output.point[{k}].point", f"{r['point']} is not on the mesh")
         sqrtA = self.kin.reference.area_ratio
         self.scalar_forms = {}
         for r in out["edge_average"]:
@@ -192,13 +195,20 @@ class Simulation:
             values[r["name"]] = reactions[(r["edge"], EDGE_COMPONENTS[r["component"]])]
         for r in self.scene["output"]["reaction_moment"]:
             values[r["name"]] = self.problem.reaction_moment(r["edge"], r["axis"], r["point"])
+        if self.scene["output"]["point"]:
+            u = self.problem.displacement()
+            for r in self.scene["output"]["point"]:
+                values[r["name"]] = float(compat.point_value(u, r["point"])[EDGE_COMPONENTS[r["component"]]])
         for name, (num, den) in self.compiled_outputs.items():
             values[name] = compat.assemble_scalar(num) / compat.assemble_scalar(den)
         return values
 
     # -- running ---------------------------------------------------------------------
-    def run(self):
-        """Compile, walk the load path; returns the result dictionary (``status`` ok/failed)."""
+    def run(self, on_step=None):
+        """Compile, walk the load path; returns the result dictionary (``status`` ok/failed).
+
+        ``on_step(t)``, if given, is called after every converged step (for
+        quantities a scene's outputs cannot name, e.g. in a study script)."""
         p, s = self.problem, self.scene["solver"]
         total = time.perf_counter()
         self.log(f"{self.scene['title']}: {p.num_dofs} dofs, degree {p.degree}, {self.comm.size} rank(s); "
@@ -219,6 +229,8 @@ class Simulation:
             self.series["t"].append(t)
             for name, v in self.evaluate_outputs().items():
                 self.series[name].append(v)
+            if on_step is not None:
+                on_step(t)
 
         status, message = "ok", ""
         try:

@@ -121,6 +121,12 @@ def pure_bending_reference(scene, t):
     return {"lam_l": lam_l, "lam_s": 1.0, "H": kappa / 2, "tip_u1": u1, "tip_u3": u3}
 
 
+def scordelis_lo_reference(scene, t):
+    """Converged Kirchhoff-Love value 0.3006 (downwards) for the full load, scaled by
+    the scene's load factor ``eps`` (the linear limit; issue 4 of the tracker)."""
+    return {"w_free_edge": -0.3006 * scene["parameters"]["eps"] * t}
+
+
 @dataclass
 class Case:
     name: str
@@ -141,6 +147,10 @@ CASES = [
     Case("annulus", "annulus.toml", annulus_reference, 2e-6, "graded K(R), Cartesian parametrisation, k_g"),
     Case("pure_bending", "pure_bending.toml", pure_bending_reference, 2e-5,
          "P3 discretisation error; rates in tests/test_benchmarks.py"),
+    # 8 x 8 P3 quarter: measured 3.9e-4 below 0.3006 (16 x 16: 2.5e-4); the
+    # reference has four digits, so 1e-3 is what it can tell.
+    Case("scordelis_lo", "scordelis_lo.toml", scordelis_lo_reference, 1e-3,
+         "Koiter shell on the cylinder map, quarter with symmetry edges"),
 ]
 
 

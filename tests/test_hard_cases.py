@@ -133,7 +133,7 @@ def test_bias_extension_converges_at_every_step_without_nan(bias_runs, beta_g):
 def test_bias_extension_with_stiff_extensible_fibres(bias_runs):
     """eps_L / eps_a = 1e4 instead of the constraint, no in-plane bending: Newton
     converges at every step without a cut, the three zones form, and the central
-    zone is within 3% of the pin-jointed net already on 8 x 16 cells (measured
+    zone follows the pin-jointed net already on 8 x 16 cells (at the end, measured
     39.25 degrees, 1.1% low; 38.91 on 24 x 48).  The multiplier version is stiffer
     on coarse meshes (35.40 degrees on 8 x 16) and approaches the net at first order."""
     study, _ = bias_runs
@@ -142,6 +142,9 @@ def test_bias_extension_with_stiff_extensible_fibres(bias_runs):
     z = {k: abs(v) for k, v in stiff["zones"].items()}
     assert abs(z["B"] / z["A"] - 0.5) < 0.02 and z["C"] < 0.02 * z["A"]
     assert abs(z["A"] / study.pin_jointed_shear(0.28) - 1) < 0.03
+    # and along the whole load path, 0 to 40 degrees (measured 0.4% to 1.1% low)
+    for step in stiff["zones_along_path"]:
+        assert abs(abs(step["A"]) / step["pin_jointed"] - 1) < 0.02, step
 
 
 def test_bias_extension_three_zones_and_the_pin_jointed_net(bias_runs):

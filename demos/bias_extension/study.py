@@ -16,8 +16,8 @@ and shrinks with ``h``, while Newton still converges at every step.
 
 Run ``python3 demos/bias_extension/study.py --out results/bias_extension``
 (``--quick`` for two meshes; also under ``mpirun -n 2``).  It writes
-``bias_extension.json``, ``force_displacement.png``, ``shear_maps.png`` and
-``profiles.png``.
+``bias_extension.json``, ``force_displacement.png``, ``zones_along_path.png``,
+``shear_maps.png`` and ``profiles.png``.
 """
 import argparse
 import math
@@ -130,7 +130,12 @@ def run_case(cells, beta_g, log=lambda m: None, stiff=False):
     """One bias-extension run: its result, zone means, profile and width."""
     scene = scene_with(cells=cells, beta_g=beta_g, stiff=stiff)
     sim = Simulation(scene, comm, log=log)
-    result = sim.run()
+    path = []                                   # zone means at every converged step
+
+    def zones_now(t):
+        xi, _, gamma = samples(sim, lattice=4)
+        path.append({"t": t, **zone_means(xi, gamma)})
+    result = sim.run(on_step=zones_now)
     xi, x, gamma = samples(sim)
     sigma, profile = transition_profile(xi, gamma)
     d = scene["parameters"]["d"]
@@ -139,6 +144,7 @@ def run_case(cells, beta_g, log=lambda m: None, stiff=False):
             "newton_iterations": result["newton_iterations"], "steps": result["steps"],
             "d": [d * t for t in result["series"]["t"]], "force": result["series"]["force"],
             "gamma_pin_jointed": pin_jointed_shear(d), "zones": zone_means(xi, gamma),
+            "zones_along_path": [{**z, "d": d * z["t"], "pin_jointed": pin_jointed_shear(d * z["t"])} for z in path],
             "width": transition_width(sigma, profile), "profile": [sigma.tolist(), profile.tolist()],
             "finite": bool(np.all(np.isfinite(gamma))), "timings_s": result["timings_s"]}, (x, gamma)
 
@@ -191,6 +197,22 @@ def plot(runs, maps, out):
         plt.close(fig)
 
     curves(lambda r: (r["d"], r["force"]), "extension d", "force on the moving clamp", "force_displacement.png")
+    fig, ax = plt.subplots(figsize=(6, 4))
+    d = np.linspace(0.0, runs[0]["d"][-1], 50)
+    ax.plot(d, [pin_jointed_shear(v) for v in d], "k-", lw=2, label="pin-jointed net, zone A")
+    ax.plot(d, [pin_jointed_shear(v) / 2 for v in d], "k:", lw=2, label="pin-jointed net, zone B")
+    for r in runs:
+        if r["h"] == min(q["h"] for q in runs if q["fibres"] == r["fibres"]):
+            path = r["zones_along_path"]
+            for zone, style in (("A", "o-"), ("B", "s--")):
+                ax.plot([z["d"] for z in path], [abs(z[zone]) for z in path], style, ms=3,
+                        label=f"{zone}: {r['fibres']}, beta_g={r['beta_g']:g}, h={r['h']:.3f}")
+    ax.set_xlabel("extension d")
+    ax.set_ylabel("zone-mean |shear angle| (deg)")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(out / "zones_along_path.png", dpi=120)
+    plt.close(fig)
     curves(lambda r: (r["profile"][0], np.abs(r["profile"][1])),
            "signed distance from the A-B boundary, towards A (reference)", "|shear angle| (deg)", "profiles.png")
     keys = [k for k in maps if k[1] == max(c for _, c in maps)]
