@@ -331,7 +331,8 @@ class LoadStepper:
     """Newton (PETSc SNES) along the load path ``t: 0 -> 1``.
 
     ``steps`` equal steps are tried; a diverged step is retried with half the
-    increment, at most ``max_cuts`` times in a row, and the increment doubles
+    increment, at most ``max_cuts`` times in a row and never below
+    ``1/steps / 2^max_cuts``, and the increment doubles
     again (up to ``1/steps``) after a step that took at most ``easy_iterations``.
     Each step starts from the secant extrapolation of the last two states.  ``options`` are PETSc
     options (see :data:`DEFAULT_SNES_OPTIONS`) passed through under the prefix
@@ -342,6 +343,7 @@ class LoadStepper:
                  easy_iterations=5):
         self.problem, self.steps, self.max_cuts, self.log = problem, steps, max_cuts, log
         self.easy_iterations = easy_iterations
+        self.min_step = 1.0 / steps / 2 ** max_cuts
         comm = problem.mesh.comm
         self.snes = PETSc.SNES().create(comm)
         prefix = f"fibershell_{id(self)}_"
@@ -407,10 +409,13 @@ class LoadStepper:
                 compat.assign_vector(p.state, saved)   # the SNES callbacks wrote their iterates into it
                 p.t.value = t
                 cuts += 1
-                if cuts > self.max_cuts:
+                # Bounded both ways: at most max_cuts halvings in a row, and never a
+                # step below 1/steps / 2^max_cuts (tiny steps that "converge" at once
+                # would otherwise let the cutting run on without end).
+                if cuts > self.max_cuts or 0.5 * dt < self.min_step:
                     raise StepFailed(f"Newton diverged at t = {target:.6g} after {cuts - 1} step cuts "
-                                     f"(last converged t = {t:.6g}, SNES reason "
-                                     f"{self.snes.getConvergedReason()})")
+                                     f"(step {dt:.3g}, smallest allowed {self.min_step:.3g}; last converged "
+                                     f"t = {t:.6g}, SNES reason {self.snes.getConvergedReason()})")
                 dt *= 0.5
                 self.log(f"  step to t = {target:.6g} diverged ({its} its): cutting to dt = {dt:.4g}")
                 continue

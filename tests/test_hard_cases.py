@@ -90,6 +90,18 @@ def test_one_step_too_large_is_recovered_by_step_cutting(tmp_path):
     assert abs(result["outputs"]["tip_u"] - u) < 1e-2 and abs(result["outputs"]["tip_w"] - w) < 1e-2
 
 
+def test_step_cutting_stays_bounded_when_tiny_steps_converge(tmp_path):
+    """The strip under 60 times the demo's large couple: Newton fails near t = 0.39.
+    Tiny steps there "converge" in 0 iterations (|F| already below atol), which
+    once reset the cut counter so that the step shrank to 1e-17 and the stepper
+    divided by zero; the smallest step is now 1/steps / 2^max_cuts, and the run
+    fails cleanly (measured: 13 s, last converged t = 0.3906)."""
+    scene = load(scene_variant(tmp_path, "../inplane_bending_strip.toml", **{r"^M = 1e-5 .*$": "M = 0.05"}))
+    result = Simulation(scene, comm, **quiet).run()
+    assert result["status"] == "failed" and "step cuts" in result["message"]
+    assert 0.3 < result["series"]["t"][-1] < 1.0
+
+
 def test_pure_bending_close_to_the_limit_moment(tmp_path):
     """M_ext^2 = 0.996 mu beta / 4: lam_l = sqrt(1/2 + sqrt(1/4 - M^2/(mu beta)))
     is near its fold at 1/sqrt(2), where d lam_l / d M is unbounded.  Newton
