@@ -31,6 +31,17 @@ def _verify(args) -> int:
     return 0 if run_all(json_path=args.json, only=args.case) else 1
 
 
+def _bench(args) -> int:
+    from .bench import accuracy
+    if MPI.COMM_WORLD.size > 1:
+        print("fibershell: error: bench accuracy runs its configurations as serial processes; "
+              "start it without mpirun", file=sys.stderr)
+        return 2
+    doc = accuracy(args.out, quick=args.quick)
+    print(f"wrote {args.out}/accuracy.json, summary.md and 3 plots ({doc['wall_s']:.0f} s)")
+    return 0
+
+
 def main(argv=None) -> int:
     from .scene import SceneError
     parser = argparse.ArgumentParser(prog="fibershell", description=__doc__.splitlines()[0])
@@ -44,6 +55,13 @@ def main(argv=None) -> int:
     verify.add_argument("--json", help="also write the table as JSON")
     verify.add_argument("--case", action="append", help="run only this case (repeatable)")
     verify.set_defaults(run=_verify)
+    bench = sub.add_parser("bench", help="benchmark studies (writes JSON, plots and tables)")
+    bench_sub = bench.add_subparsers(dest="study", required=True)
+    acc = bench_sub.add_parser("accuracy", help="error against dofs and time: mesh x degree x penalty x consistency")
+    acc.add_argument("--quick", action="store_true",
+                     help="three meshes, default penalty, the penalty-only baseline on Scordelis-Lo only")
+    acc.add_argument("--out", default="results/bench-accuracy", help="output directory (replaced whole)")
+    acc.set_defaults(run=_bench)
     args = parser.parse_args(argv)
     try:
         return args.run(args)

@@ -6,10 +6,15 @@ sees meshes, UFL expressions, and NumPy arrays.
 from __future__ import annotations
 
 import logging
+import os
+import shutil
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 import ufl
+import ufl.corealg.traversal
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -19,7 +24,6 @@ import dolfinx.jit
 import dolfinx.fem.petsc
 import dolfinx.geometry
 import dolfinx.io
-import dolfinx.io.gmshio
 import dolfinx.mesh
 
 DOLFINX_VERSION = dolfinx.__version__
@@ -47,6 +51,7 @@ def gmsh_model_to_mesh(model, comm: MPI.Comm, rank: int = 0):
 
     Returns ``(mesh, cell_tags, facet_tags)``.
     """
+    import dolfinx.io.gmshio          # imports gmsh itself (0.3 s): only for gmsh meshes
     return dolfinx.io.gmshio.model_to_mesh(model, comm, rank, gdim=2)
 
 
@@ -238,25 +243,77 @@ JIT_PARAMS = {"timeout": 900}
 ufl.constant.Constant._globalcount = max(ufl.constant.Constant._globalcount, 10 ** 9)
 
 
-def compile_form(ufl_form, jit_params=None):
-    """JIT-compile one UFL form (FFCx + gcc, cached on disk).
-
-    Derivatives are expanded first, so that a form that expands to nothing
-    (the Jacobian of dead loads) is found and None returned for it.
-    """
+def expand(ufl_form):
+    """The form with derivatives expanded, or None if it expands to nothing
+    (the Jacobian of dead loads)."""
     expanded = ufl.algorithms.expand_derivatives(ufl_form)
-    return None if expanded.empty() else dolfinx.fem.form(expanded, jit_params={**JIT_PARAMS, **(jit_params or {})})
+    return None if expanded.empty() else expanded
 
 
-def jit_cache_modules(comm) -> frozenset:
-    """Names of the compiled modules in the FFCx/DOLFINx JIT cache directory
-    (read on rank 0, the rank that compiles): a form whose module is new was
-    compiled (cold), otherwise it was loaded from the cache (warm)."""
-    names = None
-    if comm.rank == 0:
+def compile_form(ufl_form, jit_params=None):
+    """JIT-compile one UFL form (FFCx + gcc, cached on disk); None for an empty form."""
+    return compile_expanded(expand(ufl_form), jit_params)
+
+
+def compile_expanded(expanded, jit_params=None):
+    """JIT-compile a form from :func:`expand` as it is (expanding again would
+    change its expression, and so its signature and cache entry)."""
+    return None if expanded is None else dolfinx.fem.form(expanded, jit_params={**JIT_PARAMS, **(jit_params or {})})
+
+
+def fill_jit_cache(ufl_forms, comm, jit_params=None) -> list:
+    """Compile expanded ``ufl_forms`` into the JIT cache, shared out over the ranks.
+
+    DOLFINx compiles every form on rank 0 while the other ranks wait (busy, in
+    an MPI reduction).  Here forms with equal signatures are compiled once, the
+    largest first; each rank takes the next unclaimed one (an exclusive claim
+    file in a directory all ranks see), compiles it alone and waits for the
+    others without spinning.  Afterwards every rank loads every form from the
+    cache.  Returns ``(seconds, compiled)`` per form, the same on every rank;
+    ``compiled`` is False for a form found in the cache (warm).
+    """
+    params = {**JIT_PARAMS, **(jit_params or {})}
+    unique = {}
+    for form in ufl_forms:
+        unique.setdefault(form.signature(), form)
+    order = sorted(unique, key=lambda sig: -_size(unique[sig]))
+    claims = None
+    if comm.size > 1 and comm.rank == 0:
         cache = Path(dolfinx.jit.get_parameters()["cache_dir"]).expanduser()
-        names = frozenset(p.name for p in cache.glob("libffcx_*.so")) if cache.is_dir() else frozenset()
-    return comm.bcast(names, root=0)
+        cache.mkdir(parents=True, exist_ok=True)
+        claims = tempfile.mkdtemp(prefix="claims-", dir=cache)
+    claims = comm.bcast(claims, root=0)
+    mine = {}
+    for k, signature in enumerate(order):
+        if claims is not None:
+            try:
+                os.close(os.open(os.path.join(claims, str(k)), os.O_CREAT | os.O_EXCL))
+            except FileExistsError:
+                continue
+        start = time.perf_counter()
+        _, _, code = dolfinx.jit.ffcx_jit(MPI.COMM_SELF, unique[signature],
+                                          form_compiler_params={"scalar_type": "double"}, jit_params=params)
+        mine[signature] = (time.perf_counter() - start, code[0] is not None)
+    if claims is not None:
+        idle_barrier(comm)
+        if comm.rank == 0:
+            shutil.rmtree(claims, ignore_errors=True)
+    done = {}
+    for part in comm.allgather(mine):
+        done.update(part)
+    return [done[form.signature()] for form in ufl_forms]
+
+
+def _size(form) -> int:
+    """Distinct nodes of a form's expression graphs: a proxy for its compile time."""
+    return sum(sum(1 for _ in ufl.corealg.traversal.unique_pre_traversal(i.integrand())) for i in form.integrals())
+
+
+def idle_barrier(comm, poll=0.02) -> None:
+    """An MPI barrier that sleeps while it waits (``comm.Barrier`` spins a core)."""
+    request = comm.Ibarrier()
+    while not request.Test():
+        time.sleep(poll)
 
 
 def has_interior_facet_integrals(form) -> bool:

@@ -42,21 +42,25 @@ class Edge:
 
 @dataclass
 class Timings:
+    """Wall-clock seconds.  ``jit`` = filling the JIT cache (``jit_fill``, which
+    compiles what is missing) + loading the forms (``jit_load``)."""
     mesh: float = 0.0
     jit: float = 0.0
+    jit_fill: float = 0.0
+    jit_load: float = 0.0
     assembly: float = 0.0
     solve: float = 0.0
-    jit_per_form: dict = field(default_factory=dict)
-    jit_compiled: list = field(default_factory=list)   # forms not found in the JIT cache (cold)
+    jit_per_form: dict = field(default_factory=dict)   # compile or cache lookup per effect (on its rank)
+    jit_compiled: list = field(default_factory=list)   # effects not found in the JIT cache
 
     @property
     def jit_cold(self) -> float:
-        """Seconds spent on forms that had to be compiled."""
-        return sum(t for name, t in self.jit_per_form.items() if name in self.jit_compiled)
+        """Seconds spent compiling (the cache fill, if it compiled anything)."""
+        return self.jit_fill if self.jit_compiled else 0.0
 
     @property
     def jit_warm(self) -> float:
-        """Seconds spent on forms loaded from the JIT cache."""
+        """Seconds spent on the JIT without compiling."""
         return self.jit - self.jit_cold
 
 
@@ -203,34 +207,36 @@ class ShellProblem:
         return form
 
     def compile(self, jit_params=None):
-        """Compile residual and Jacobian forms, one pair per effect (and loads)."""
+        """Compile residual and Jacobian forms, one pair per effect (and loads).
+
+        All forms are first compiled into the JIT cache, under MPI shared out
+        over the ranks (:func:`compat.fill_jit_cache`); then every rank loads them."""
         pairs = [(e.name, self.effect_residual(e)) for e in self.effects]
         if self.external:
             pairs.append(("loads", -sum(self.external)))
-        self.residual_forms, self.jacobian_forms = [], []
-        comm = self.mesh.comm
-        for name, F in pairs:
-            cached, start = compat.jit_cache_modules(comm), time.perf_counter()
-            self.residual_forms.append(compat.compile_form(F, jit_params))
-            jacobian = compat.compile_form(ufl.derivative(F, self.state, self.trial), jit_params)
-            if jacobian is not None:                 # dead loads have none
-                self.jacobian_forms.append(jacobian)
-            self._record_jit(name, start, cached)
+        named = [(name, compat.expand(F), compat.expand(ufl.derivative(F, self.state, self.trial)))
+                 for name, F in pairs]       # (effect, residual, Jacobian or None for dead loads)
+        supports = [(f"reaction moment {edge}", support, None) for edge, support in self._reaction_supports()]
+        forms = [(name, f) for name, F, J in named + supports for f in (F, J) if f is not None]
+        start = time.perf_counter()
+        filled = compat.fill_jit_cache([f for _, f in forms], self.mesh.comm, jit_params)
+        for (name, _), (seconds, compiled) in zip(forms, filled):
+            self.timings.jit_per_form[name] = self.timings.jit_per_form.get(name, 0.0) + seconds
+            if compiled and name not in self.timings.jit_compiled:
+                self.timings.jit_compiled.append(name)
+        load = time.perf_counter()
+        self.timings.jit_fill = load - start
+        self.residual_forms = [compat.compile_expanded(F, jit_params) for _, F, _ in named]
+        self.jacobian_forms = [compat.compile_expanded(J, jit_params) for _, _, J in named if J is not None]
         if self.moment_edges:
-            cached, start = compat.jit_cache_modules(comm), time.perf_counter()
-            self._compile_reaction_moments(jit_params)
-            self._record_jit("reaction moments", start, cached)
-        self.timings.jit = sum(self.timings.jit_per_form.values())
+            self._compile_reaction_moments(supports, jit_params)
+        self.timings.jit_load = time.perf_counter() - load
+        self.timings.jit = time.perf_counter() - start
         # Interior-facet forms have the widest sparsity: cell and boundary couplings are inside it.
         widest = next((J for J in self.jacobian_forms if compat.has_interior_facet_integrals(J)),
                       self.jacobian_forms[0])
         self.A = compat.create_matrix(widest)
         self.b = compat.create_vector(self.residual_forms[0])
-
-    def _record_jit(self, name, start, cached_before):
-        self.timings.jit_per_form[name] = time.perf_counter() - start
-        if compat.jit_cache_modules(self.mesh.comm) - cached_before:
-            self.timings.jit_compiled.append(name)
 
     @property
     def num_dofs(self) -> int:
@@ -275,7 +281,18 @@ class ShellProblem:
         self.edge(edge)
         self.moment_edges[edge] = None
 
-    def _compile_reaction_moments(self, jit_params):
+    def _reaction_supports(self):
+        """``(edge, Nitsche residual or None)``: the weak slope constraint of each tracked edge."""
+        out = []
+        for edge in self.moment_edges:
+            support = [c1.nitsche_edge(e, self.kin, self.u, self.v, u_D, self.alpha,
+                                       self.consistent, self.ds(slope_edge.tag), self.h, out_of_plane_only)
+                       for slope_edge, u_D, out_of_plane_only in self.slope_edges if slope_edge.name == edge
+                       for e in self.effects if e.second_order]
+            out.append((edge, compat.expand(sum(support)) if support else None))
+        return out
+
+    def _compile_reaction_moments(self, supports, jit_params):
         self._axis = compat.constant(self.mesh, (0.0, 0.0, 1.0))
         self._point = compat.constant(self.mesh, (0.0, 0.0, 0.0))
         rotation = ufl.cross(self._axis, self.X + self.u - self._point)
@@ -283,13 +300,10 @@ class ShellProblem:
         space, self._rotation_map = self.U.collapse() if self.q else (self.W, None)
         self._rotation = compat.function(space)
         self._rotation_expr = compat.interpolation_expression(rotation, self._rotation.function_space)
-        for edge in self.moment_edges:
-            support = [c1.nitsche_edge(e, self.kin, self.u, self.v, u_D, self.alpha,
-                                       self.consistent, self.ds(slope_edge.tag), self.h, out_of_plane_only)
-                       for slope_edge, u_D, out_of_plane_only in self.slope_edges if slope_edge.name == edge
-                       for e in self.effects if e.second_order]
+        for (_, support, _), edge in zip(supports, self.moment_edges):
             edge_dofs, layer_dofs = compat.edge_and_layer_dofs(self.U, self.facet_tags, self.edge(edge).tag)
-            self.moment_edges[edge] = (compat.compile_form(sum(support)) if support else None, edge_dofs, layer_dofs)
+            self.moment_edges[edge] = (compat.compile_expanded(support, jit_params),
+                                       edge_dofs, layer_dofs)
 
     def reaction_moment(self, edge: str, axis, point) -> float:
         """Moment (force x length) about the line through ``point`` along the unit
@@ -375,9 +389,10 @@ class LoadStepper:
         p.update_boundary_values()
         guess.copy(self.x)
         compat.set_bc_values(self.x, p.bcs)
-        start = time.perf_counter()
+        start, assembly_before = time.perf_counter(), p.timings.assembly
         self.snes.solve(None, self.x)
-        p.timings.solve += time.perf_counter() - start
+        # the linear solves: SNES time less the assembly done in its callbacks
+        p.timings.solve += time.perf_counter() - start - (p.timings.assembly - assembly_before)
         reason, its = self.snes.getConvergedReason(), self.snes.getIterationNumber()
         finite = np.isfinite(self.snes.getFunctionNorm())
         ok = reason > 0 and finite

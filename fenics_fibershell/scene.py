@@ -392,6 +392,8 @@ def load(path) -> Scene:
     s = top.sub("solver")
     s.get("steps", int, default=1, check=positive)
     s.get("max_cuts", int, default=6, check=nonneg)
+    if s.get("linear", bool, default=False) and s.out["steps"] != 1:
+        raise SceneError(path, "solver.linear", "the geometrically linear problem is solved once: set steps = 1")
     s.get("options", dict, default={})
     s.finish()
 

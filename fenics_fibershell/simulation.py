@@ -7,6 +7,7 @@ compiled.  Results go to one directory, written whole or not at all:
 from __future__ import annotations
 
 import math
+import resource
 import time
 from pathlib import Path
 
@@ -45,6 +46,26 @@ def build_mesh(scene: Scene, comm):
     return mesh, tags, {e: names[e] for e in g["edges"]}
 
 
+# The stiffnesses that switch an energy term off when all are the number 0
+# (a term with a zero expression, e.g. "0 * t", is kept).
+STIFFNESS_KEYS = {"matrix": ("mu", "K"), "koiter": ("E",), "fibre_stretch": ("eps_L",),
+                  "fibre_angle": ("eps_a",), "fibre_bending": ("beta",), "director_gradient": ("H",)}
+
+
+def switched_off(entry) -> bool:
+    """True for an energy entry whose stiffnesses are all zero: it is never built."""
+    def zero(v):
+        return all(zero(x) for x in v) if isinstance(v, list) else isinstance(v, (int, float)) and v == 0
+    keys = STIFFNESS_KEYS.get(entry["term"], ())
+    return bool(keys) and all(zero(entry[k]) for k in keys)
+
+
+def peak_memory_mib(comm) -> dict:
+    """Peak resident memory (MiB) of the largest rank and summed over ranks."""
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024     # kB on Linux
+    return {"max_rank": comm.allreduce(peak, op=MPI.MAX), "total": comm.allreduce(peak, op=MPI.SUM)}
+
+
 def reference_map(scene: Scene, expr: Expressions):
     g = scene["geometry"]
     if g["map"] == "cylinder":
@@ -79,9 +100,15 @@ class Simulation:
         p.timings.mesh = mesh_time
         self.family = {f["name"]: k for k, f in enumerate(scene["fibres"])}
         self.kin = p.kinematics([self._direction(f) for f in scene["fibres"]])
-        for entry in scene["energy"]:
+        self.skipped = []
+        for k, entry in enumerate(scene["energy"]):
+            if switched_off(entry):
+                self.skipped.append(f"energy[{k}] ({entry['term']})")
+                continue
             for effect in self._effects(entry):
                 p.add_effect(effect)
+        if not p.effects:
+            raise SceneError(scene.path, "energy", "every energy term has zero stiffness: nothing to solve")
         self._boundary()
         self._outputs()
 
@@ -212,18 +239,21 @@ class Simulation:
         p, s = self.problem, self.scene["solver"]
         total = time.perf_counter()
         self.log(f"{self.scene['title']}: {p.num_dofs} dofs, degree {p.degree}, {self.comm.size} rank(s); "
-                 f"effects: {', '.join(e.name for e in p.effects)}")
+                 f"effects: {', '.join(e.name for e in p.effects)}"
+                 + (f"; zero stiffness, not built: {', '.join(self.skipped)}" if self.skipped else ""))
         p.compile()
         self.compiled_outputs = {n: (compat.compile_form(a), compat.compile_form(b))
                                  for n, (a, b) in self.scalar_forms.items()}
         t = p.timings
-        self.log(f"  JIT {t.jit:.1f} s: {t.jit_cold:.1f} s compiling {len(t.jit_compiled)} form pair(s), "
-                 f"{t.jit_warm:.1f} s loading the rest from the cache ("
-                 + ", ".join(f"{k} {v:.1f} s" for k, v in t.jit_per_form.items()) + ")")
+        self.log(f"  JIT {t.jit:.1f} s: cache fill {t.jit_fill:.1f} s ({len(t.jit_compiled)} effect(s) compiled"
+                 f"{' on ' + str(self.comm.size) + ' ranks' if self.comm.size > 1 else ''}), load {t.jit_load:.1f} s; "
+                 "per effect: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.jit_per_form.items()))
         self.series = {"t": [0.0]}
         for name, v in self.evaluate_outputs().items():
             self.series[name] = [v]
-        stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=s["options"], log=self.log)
+        # geometrically linear: a single linear solve from the reference state
+        options = {"snes_type": "ksponly", **s["options"]} if s["linear"] else s["options"]
+        stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=options, log=self.log)
 
         def record(t):
             self.series["t"].append(t)
@@ -242,13 +272,16 @@ class Simulation:
         return {
             "status": status, "message": message, "scene": self.scene.data, "scene_file": str(self.scene.path),
             "dofs": p.num_dofs, "ranks": self.comm.size,
+            "effects": [e.name for e in p.effects], "effects_not_built": self.skipped,
             "outputs": {k: v[-1] for k, v in self.series.items() if k != "t"},
             "series": self.series, "steps": stepper.history,
             "newton_iterations": [h["newton_iterations"] for h in stepper.history],
             "timings_s": {"mesh": t.mesh, "jit": t.jit, "jit_cold": t.jit_cold, "jit_warm": t.jit_warm,
+                          "jit_fill": t.jit_fill, "jit_load": t.jit_load,
                           "jit_per_form": t.jit_per_form, "jit_compiled_forms": t.jit_compiled,
                           "assembly": t.assembly, "linear_solve": t.solve,
                           "total": time.perf_counter() - total + t.mesh},
+            "peak_memory_mib": peak_memory_mib(self.comm),
             "versions": compat.library_versions(),
         }
 

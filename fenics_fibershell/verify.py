@@ -122,9 +122,40 @@ def pure_bending_reference(scene, t):
 
 
 def scordelis_lo_reference(scene, t):
-    """Converged Kirchhoff-Love value 0.3006 (downwards) for the full load, scaled by
-    the scene's load factor ``eps`` (the linear limit; issue 4 of the tracker)."""
-    return {"w_free_edge": -0.3006 * scene["parameters"]["eps"] * t}
+    """Converged Kirchhoff-Love value 0.3006 (downwards), geometrically linear."""
+    return {"w_free_edge": -0.3006 * t}
+
+
+def cantilever_roll_reference(scene, t):
+    """Exact Koiter solution of the end-moment cantilever (nu = 0): a uniform
+    stretch ``lam`` and current curvature ``kappa``, re-derived from the energy.
+
+    Per unit width, ``Pi = L (C/2 E_11^2 + D/2 b_11^2) - M theta`` with
+    ``E_11 = (lam^2 - 1)/2``, ``b_11 = lam^2 kappa``, the tip rotation
+    ``theta = lam kappa L``, ``C = E t`` and ``D = E t^3/12``.  Stationarity:
+    ``D lam^2 theta / L = M`` and ``lam^2 = 1 - 2 D theta^2 / (C L^2)``, so the
+    strip shortens a little as it bends (``lam = 1 - 3.3e-4`` at the full circle of
+    ``cantilever_roll.toml``).  The inextensible elastica of Sze, Liu & Lo
+    (``theta = 2 pi M / M_max``) is the limit ``t/L -> 0``; its tip differs from
+    this one by 6.6e-4 L at the full circle, more than the P3 mesh error.
+    """
+    p, k = scene["parameters"], _energy(scene, "koiter")
+    if k["nu"] != 0.0:
+        raise ValueError("the uniform-bending solution holds for nu = 0 only")
+    L, E, th = p["L"], k["E"], k["thickness"]
+    C, D = E * th, E * th ** 3 / 12
+    width = scene["geometry"]["corners"][1][1] - scene["geometry"]["corners"][0][1]
+    M = p["M_max"] * t                      # per unit width: the scene's edge moment
+    s = 1.0                                 # lam^2: s^3 - s^2 + 2 D (M L / D)^2 / (C L^2) = 0
+    for _ in range(50):
+        f, df = s ** 3 - s ** 2 + 2 * M * M / (C * D), 3 * s * s - 2 * s
+        s -= f / df
+    lam, theta = math.sqrt(s), M * L / (D * s)
+    if theta == 0.0:
+        return {"tip_u": 0.0, "tip_w": 0.0, "clamp_moment": 0.0}
+    r = lam * L / theta
+    return {"tip_u": r * math.sin(theta) - L, "tip_w": r * (1 - math.cos(theta)),
+            "clamp_moment": M * width}
 
 
 @dataclass
@@ -147,10 +178,15 @@ CASES = [
     Case("annulus", "annulus.toml", annulus_reference, 2e-6, "graded K(R), Cartesian parametrisation, k_g"),
     Case("pure_bending", "pure_bending.toml", pure_bending_reference, 2e-5,
          "P3 discretisation error; rates in tests/test_benchmarks.py"),
-    # 8 x 8 P3 quarter: measured 3.9e-4 below 0.3006 (16 x 16: 2.5e-4); the
-    # reference has four digits, so 1e-3 is what it can tell.
-    Case("scordelis_lo", "scordelis_lo.toml", scordelis_lo_reference, 1e-3,
+    # 8 x 8 P3 quarter: measured 1.9e-4 below 0.3006, which has four digits
+    # (+-1.7e-4); the converged value of the discretisation is 0.3005925
+    # (docs/accuracy.md), so 5e-4 is what the reference can tell.
+    Case("scordelis_lo", "scordelis_lo.toml", scordelis_lo_reference, 5e-4,
          "Koiter shell on the cylinder map, quarter with symmetry edges"),
+    # 16 x 1 P3, a full circle in 8 steps: the tip within 3.7e-4 L of the exact
+    # Koiter solution (the mesh error; membrane locking makes it converge slowly).
+    Case("cantilever_roll", "cantilever_roll.toml", cantilever_roll_reference, 1e-3,
+         "Sze's end-moment cantilever rolled to a full circle, exact Koiter solution"),
 ]
 
 

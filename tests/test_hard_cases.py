@@ -2,7 +2,6 @@
 compression, a strip rolled into a full circle, a load step too large for
 Newton, a moment close to the limit load, and the bias-extension test."""
 import importlib.util
-import math
 
 import numpy as np
 import pytest
@@ -60,23 +59,18 @@ def test_fibres_switched_off_in_compression(tmp_path, compression):
         assert abs(result["series"]["F2"][k] / F2 - 1) < 1e-9
 
 
-def tip_exact(t, L=10.0):
-    phi = 2 * math.pi * t
-    return L * (math.sin(phi) / phi - 1), L * (1 - math.cos(phi)) / phi
-
-
 def test_cantilever_rolls_into_a_full_circle_in_eight_steps():
     """Sze, Liu & Lo's end-moment cantilever (Koiter, P3, 16 x 1 cells): 45 degrees
-    of rotation per step; the tip follows the exact circle to 1e-3 L at every step
-    (measured 2.9e-4 L, at t = 1) and the clamp holds the applied couple M_max t b
-    (measured 5e-6).  Newton takes 12-13 iterations per step."""
+    of rotation per step; the tip follows the exact Koiter solution to 5e-4 L at
+    every step (measured 3.7e-4 L, at t = 1) and the clamp holds the applied couple
+    M_max t b (measured 5e-6).  Newton takes 12-13 iterations per step."""
     scene = load(verify.BENCHMARKS / "cantilever_roll.toml")
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok" and len(result["steps"]) == 8
     s, M_max = result["series"], scene["parameters"]["M_max"]
     for k, t in enumerate(s["t"][1:], start=1):
-        u, w = tip_exact(t)
-        assert abs(s["tip_u"][k] - u) < 1e-2 and abs(s["tip_w"][k] - w) < 1e-2, t
+        exact = verify.cantilever_roll_reference(scene, t)
+        assert abs(s["tip_u"][k] - exact["tip_u"]) < 5e-3 and abs(s["tip_w"][k] - exact["tip_w"]) < 5e-3, t
         assert abs(s["clamp_moment"][k] / (M_max * t) - 1) < 1e-4, t
 
 
@@ -86,8 +80,9 @@ def test_one_step_too_large_is_recovered_by_step_cutting(tmp_path):
     scene = variant(tmp_path, "cantilever_roll.toml", **{r"^steps = 8$": "steps = 1"})
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok" and len(result["steps"]) > 1
-    u, w = tip_exact(1.0)
-    assert abs(result["outputs"]["tip_u"] - u) < 1e-2 and abs(result["outputs"]["tip_w"] - w) < 1e-2
+    exact = verify.cantilever_roll_reference(scene, 1.0)
+    assert abs(result["outputs"]["tip_u"] - exact["tip_u"]) < 5e-3
+    assert abs(result["outputs"]["tip_w"] - exact["tip_w"]) < 5e-3
 
 
 def test_step_cutting_stays_bounded_when_tiny_steps_converge(tmp_path):

@@ -237,6 +237,42 @@ def test_only_the_named_effects_are_built_and_compiled():
                    for f in sim.problem.residual_forms + sim.problem.jacobian_forms)
     strip = Simulation(load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml"), comm, log=lambda m: None)
     strip.problem.compile()
-    assert list(strip.problem.timings.jit_per_form) == ["matrix", "fibre_geodesic[warp]", "loads", "reaction moments"]
+    assert list(strip.problem.timings.jit_per_form) == ["matrix", "fibre_geodesic[warp]", "loads",
+                                                         "reaction moment left"]
     with_edges = [compat.has_interior_facet_integrals(f) for f in strip.problem.jacobian_forms]
     assert with_edges == [False, True, False]
+
+
+GEODESIC = '\n[[energy]]\nterm = "fibre_bending"\nfibres = ["warp", "weft"]\nmode = "geodesic"\nbeta = {}\n'
+
+
+def test_an_effect_given_with_zero_stiffness_is_never_built(tmp_path):
+    """In-plane bending with beta_g = 0 builds the same forms as leaving it out
+    (and the same result); with beta_g = 1e-3 its two families are built."""
+    from fenics_fibershell.simulation import Simulation
+    base = (verify.BENCHMARKS / "biaxial.toml").read_text()
+    results = {}
+    for beta in ("0.0", "1e-3"):
+        path = tmp_path / f"{comm.rank}-beta{beta}.toml"
+        path.write_text(base + GEODESIC.format(beta))
+        results[beta] = Simulation(load(path), comm, log=lambda m: None).run()
+    plain = Simulation(load(verify.BENCHMARKS / "biaxial.toml"), comm, log=lambda m: None).run()
+    assert results["0.0"]["effects"] == plain["effects"] == [
+        "matrix", "fibre_stretch[warp]", "fibre_stretch[weft]", "fibre_angle[warp,weft]"]
+    assert results["0.0"]["effects_not_built"] == ["energy[3] (fibre_bending)"]
+    assert list(results["0.0"]["timings_s"]["jit_per_form"]) == plain["effects"]
+    assert results["0.0"]["outputs"]["F1"] == pytest.approx(plain["outputs"]["F1"], rel=1e-12)
+    assert results["1e-3"]["effects"] == plain["effects"] + ["fibre_geodesic[warp]", "fibre_geodesic[weft]"]
+
+
+def test_a_scene_whose_every_term_has_zero_stiffness_is_refused(tmp_path):
+    from fenics_fibershell.scene import SceneError
+    from fenics_fibershell.simulation import Simulation
+    path = tmp_path / f"{comm.rank}-zero.toml"
+    text = (verify.BENCHMARKS / "biaxial.toml").read_text()
+    for old in ("mu = 1.0", "eps_L = 10.0", "eps_a = 2.0"):
+        assert old in text, old
+        text = text.replace(old, old.split("=")[0] + "= 0.0")
+    path.write_text(text)
+    with pytest.raises(SceneError, match="energy: every energy term has zero stiffness"):
+        Simulation(load(path), comm, log=lambda m: None)

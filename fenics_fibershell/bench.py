@@ -1,0 +1,458 @@
+"""``fibershell bench accuracy``: what accuracy costs in time.
+
+The sweep runs four benchmarks with smooth, non-polynomial solutions over mesh
+size x Lagrange degree (P2, P3) x penalty factor ``alpha`` x consistency on/off.
+Every configuration is one whole ``fibershell run`` process on a scene variant,
+so its wall time is what a user waits for; ``result.json`` gives the split
+(mesh, JIT cold/warm, assembly, linear solve), the Newton iterations and the
+peak memory.  The first run of each set of forms (benchmark x degree x
+consistency) fills the JIT cache: its JIT time is the set's *cold* JIT, and if
+it compiled anything it is run again, so that every recorded run is warm.
+Further parts measure an unused effect (left out, given with zero stiffness,
+switched on) and the cost of one Newton iteration against one LU
+factorisation of the same matrix, on growing meshes.
+
+Writes ``accuracy.json``, ``error_vs_dofs.png``, ``error_vs_time.png``,
+``iteration_cost.png`` and ``summary.md`` (the tables of docs/accuracy.md).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+from mpi4py import MPI
+
+from . import postprocess, verify
+from .scene import load
+
+# Converged value of the discretisation (P4: 0.300592441 on 16 x 16, 0.300592452
+# on 32 x 32), inside the published 0.3006's rounding and equal to the peer
+# code's 0.300592 to its six digits; docs/accuracy.md.
+SCORDELIS_LO_CONVERGED = 0.3005925
+
+
+@dataclass
+class Benchmark:
+    """One benchmark: a stored scene, its quantity of interest and exact value at t = 1."""
+    name: str
+    scene: str
+    quantity: str
+    exact: Callable          # scene -> exact value of `quantity` at t = 1
+    scale: Callable          # scene -> the size the error is measured against
+    mesh_line: str           # regex of the scene line that sets the mesh size
+    meshes: list             # replacement lines, coarse to fine
+    quick_meshes: int        # how many of them --quick runs
+    note: str = ""
+    quick_penalty_only: bool = False   # --quick runs the penalty-only baseline here too
+
+
+def _final(reference, name):
+    return lambda scene: reference(scene, 1.0)[name]
+
+
+BENCHMARKS = [
+    Benchmark("pure_bending", "pure_bending.toml", "tip_u3", _final(verify.pure_bending_reference, "tip_u3"),
+              lambda s: abs(verify.pure_bending_reference(s, 1.0)["tip_u3"]),
+              r"^cells = \[8, 4\]$", [f"cells = [{n}, {n // 2}]" for n in (4, 8, 16, 32)], 3,
+              "tip deflection, moment against curvature (ERRATA 3)"),
+    Benchmark("annulus", "annulus.toml", "cut_force_y", _final(verify.annulus_reference, "cut_force_y"),
+              lambda s: abs(verify.annulus_reference(s, 1.0)["cut_force_y"]),
+              r"h = 0\.2 \}", [f"h = {h} }}" for h in (0.8, 0.4, 0.2)], 3,
+              "reaction on the cut, curved fibres with in-plane bending (ERRATA 5)"),
+    Benchmark("cantilever_roll", "cantilever_roll.toml", "tip_u", _final(verify.cantilever_roll_reference, "tip_u"),
+              lambda s: s["parameters"]["L"],
+              r"^cells = \[16, 1\]$", [f"cells = [{n}, 1]" for n in (8, 16, 32, 64)], 3,
+              "tip of the strip rolled to a full circle, exact Koiter solution, error / L"),
+    Benchmark("scordelis_lo", "scordelis_lo.toml", "w_free_edge", lambda s: -SCORDELIS_LO_CONVERGED,
+              lambda s: SCORDELIS_LO_CONVERGED,
+              r"^cells = \[8, 8\]$", [f"cells = [{n}, {n}]" for n in (4, 8, 16, 32)], 3,
+              "free-edge midpoint deflection, geometrically linear", quick_penalty_only=True),
+]
+
+
+@dataclass
+class Config:
+    benchmark: Benchmark
+    mesh: int                 # index into benchmark.meshes
+    degree: int
+    alpha_factor: float       # alpha = alpha_factor * 8 k^2 (the default)
+    consistent: bool
+
+    @property
+    def alpha(self) -> float:
+        return self.alpha_factor * 8.0 * self.degree ** 2
+
+    @property
+    def form_set(self) -> tuple:
+        """Configurations with the same form set share compiled kernels."""
+        return (self.benchmark.name, self.degree, self.consistent)
+
+    def scene_text(self) -> str:
+        text = (verify.BENCHMARKS / self.benchmark.scene).read_text()
+        for pattern, new in ((self.benchmark.mesh_line, self.benchmark.meshes[self.mesh]),
+                             (r"^degree = \d+$", f"degree = {self.degree}\npenalty = {self.alpha!r}\n"
+                                                 f"consistent = {str(self.consistent).lower()}")):
+            text, n = re.subn(pattern, new, text, flags=re.M)
+            assert n == 1, (self.benchmark.scene, pattern)
+        return text
+
+
+@dataclass
+class Sweep:
+    degrees: tuple = (2, 3)
+    consistent_alphas: tuple = (0.25, 1.0, 4.0)
+    inconsistent_alphas: tuple = (1.0, 16.0)
+    quick: bool = False
+    benchmarks: list | None = None           # names; all of BENCHMARKS by default
+    configs: list = field(default_factory=list)
+
+    def __post_init__(self):
+        for b in BENCHMARKS:
+            if self.benchmarks is not None and b.name not in self.benchmarks:
+                continue
+            meshes = range(b.quick_meshes if self.quick else len(b.meshes))
+            variants = [(True, self.consistent_alphas)]
+            if not self.quick or b.quick_penalty_only:
+                variants.append((False, self.inconsistent_alphas))
+            for k in self.degrees:
+                for consistent, alphas in variants:
+                    for a in alphas:
+                        self.configs += [Config(b, m, k, a, consistent) for m in meshes]
+
+
+def run_process(scene_text: str, workdir: Path, env=None) -> tuple[dict, float]:
+    """``fibershell run`` on ``scene_text`` in a fresh process: (result.json, wall seconds)."""
+    scene = workdir / "scene.toml"
+    scene.write_text(scene_text)
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "fenics_fibershell.cli", "run", str(scene), "--out",
+                           str(workdir / "out")], capture_output=True, text=True, env=env)
+    wall = time.perf_counter() - start
+    result = workdir / "out" / "result.json"
+    if done.returncode not in (0, 1) or not result.is_file():     # 1 with a result: Newton failed
+        raise RuntimeError(f"fibershell run {scene} ended with {done.returncode}:\n{done.stderr[-2000:]}")
+    return json.loads(result.read_text()), wall
+
+
+def measure(config: Config, workdir: Path) -> dict:
+    result, wall = run_process(config.scene_text(), workdir)
+    scene = load(workdir / "scene.toml")
+    b = config.benchmark
+    exact = b.exact(scene)
+    computed = result["outputs"][b.quantity]
+    t = result["timings_s"]
+    return {"benchmark": b.name, "mesh": b.meshes[config.mesh], "level": config.mesh, "degree": config.degree,
+            "alpha": config.alpha, "alpha_factor": config.alpha_factor, "consistent": config.consistent,
+            "status": result["status"], "dofs": result["dofs"], "quantity": b.quantity,
+            "computed": computed, "exact": exact, "rel_error": abs(computed - exact) / b.scale(scene),
+            "newton_iterations": result["newton_iterations"], "steps": len(result["newton_iterations"]),
+            "peak_memory_mib": result["peak_memory_mib"]["max_rank"], "wall_s": wall,
+            "compiled_forms": result["timings_s"]["jit_compiled_forms"],
+            "timings_s": {k: t[k] for k in ("mesh", "jit", "jit_cold", "jit_warm", "assembly", "linear_solve",
+                                            "total")}}
+
+
+# -- summaries ----------------------------------------------------------------------
+def series(runs):
+    """Runs grouped by (benchmark, degree, consistent, alpha_factor), coarse to fine."""
+    groups = {}
+    for r in runs:
+        groups.setdefault((r["benchmark"], r["degree"], r["consistent"], r["alpha_factor"]), []).append(r)
+    return {k: sorted(v, key=lambda r: r["level"]) for k, v in groups.items()}
+
+
+def orders(group) -> list:
+    """Observed orders ``log2(e_i / e_i+1)`` between successive meshes (each halves h)."""
+    return [math.log2(a["rel_error"] / b["rel_error"]) if a["rel_error"] > 0 and b["rel_error"] > 0 else math.nan
+            for a, b in zip(group, group[1:])]
+
+
+def say(message):
+    print(message, flush=True)
+
+
+def cheapest(runs, benchmark, tolerance):
+    ok = [r for r in runs if r["benchmark"] == benchmark and r["status"] == "ok" and r["rel_error"] <= tolerance]
+    return min(ok, key=lambda r: r["wall_s"]) if ok else None
+
+
+def pareto(runs):
+    """Runs not beaten in both error and time by another run."""
+    front, best = [], math.inf
+    for r in sorted(runs, key=lambda r: (r["wall_s"], r["rel_error"])):
+        if r["rel_error"] < best:
+            front.append(r)
+            best = r["rel_error"]
+    return front
+
+
+def _label(r):
+    return f"P{r['degree']} {'consistent' if r['consistent'] else 'penalty only'} alpha={r['alpha_factor']:g}x"
+
+
+def plot_errors(runs, path, x_key, x_label, front=False):
+    """Error against ``x_key`` per benchmark; failed runs are left out (they are in the JSON)."""
+    runs = [r for r in runs if r["status"] == "ok"]
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    names = list(dict.fromkeys(r["benchmark"] for r in runs))
+    fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names), 4.2), squeeze=False)
+    colours = {2: "tab:blue", 3: "tab:red"}
+    for ax, name in zip(axes[0], names):
+        mine = [r for r in runs if r["benchmark"] == name]
+        for (_, k, consistent, af), group in series(mine).items():
+            x = [r[x_key] if x_key in r else r["timings_s"][x_key] for r in group]
+            ax.loglog(x, [max(r["rel_error"], 1e-16) for r in group], "o-" if consistent else "x--",
+                      color=colours.get(k, "k"), alpha=0.35 + 0.65 * (af == 1.0), ms=4,
+                      label=_label(group[0]))
+        if front:
+            f = pareto(mine)
+            ax.loglog([r["wall_s"] for r in f], [r["rel_error"] for r in f], "k-", lw=2.5, alpha=0.5,
+                      label="Pareto front")
+        ax.set_title(name)
+        ax.set_xlabel(x_label)
+        ax.set_ylabel("relative error")
+        ax.grid(alpha=0.3, which="both")
+    axes[0][0].legend(fontsize=6)
+    fig.tight_layout()
+    postprocess.save_figure_atomic(fig, path)
+    plt.close(fig)
+
+
+def summary_markdown(doc) -> str:
+    runs = [r for r in doc["runs"] if r["status"] == "ok"]
+    lines = [f"Measured {doc['date']} on {doc['machine']}; `{doc['command']}`.", "",
+             "| benchmark | tolerance | cheapest configuration | dofs | rel. error | whole process (warm) | Newton |",
+             "|---|---|---|---|---|---|---|"]
+    for b in dict.fromkeys(r["benchmark"] for r in runs):
+        for tol in (1e-2, 1e-4, 1e-6):
+            r = cheapest(runs, b, tol)
+            variant = "consistent" if r and r["consistent"] else "penalty only"
+            lines.append(f"| {b} | {tol:g} | " + (
+                f"P{r['degree']}, {r['mesh']}, alpha {r['alpha']:g}, {variant} | {r['dofs']} | "
+                f"{r['rel_error']:.1e} | {r['wall_s']:.2f} s | {sum(r['newton_iterations'])} |"
+                if r else "not reached in the sweep | | | | |"))
+    lines += ["", "| benchmark | degree | variant | errors, coarse to fine | observed orders |", "|---|---|---|---|---|"]
+    for (b, k, consistent, af), group in series(runs).items():
+        if af != 1.0:
+            continue
+        lines.append(f"| {b} | P{k} | {'consistent' if consistent else 'penalty only'} | "
+                     + ", ".join(f"{r['rel_error']:.1e}" for r in group) + " | "
+                     + ", ".join(f"{o:.2f}" for o in orders(group)) + " |")
+    lines += ["", "| benchmark | steps | Newton iterations per step, consistent, default alpha: median / max | "
+              "peak memory, finest mesh |", "|---|---|---|---|"]
+    for b in dict.fromkeys(r["benchmark"] for r in runs):
+        mine = [r for r in runs if r["benchmark"] == b and r["consistent"] and r["alpha_factor"] == 1.0]
+        its = sorted(i for r in mine for i in r["newton_iterations"])
+        finest = max(mine, key=lambda r: r["dofs"])
+        lines.append(f"| {b} | {finest['steps']} | {its[len(its) // 2]} / {its[-1]} | "
+                     f"{finest['peak_memory_mib']:.0f} MiB ({finest['dofs']} dofs) |")
+    lines += ["", "| form set | cold JIT | warm JIT (median) |", "|---|---|---|"]
+    for name, jit in doc["jit"].items():
+        cold = f"{jit['cold_s']:.1f} s" if jit["compiled"] else "none (in the cache already)"
+        lines.append(f"| {name} | {cold} | {jit['warm_s']:.2f} s |")
+    lines += ["", "| biaxial scene | effects built | forms compiled | cold JIT | assembly + solve | whole process |",
+              "|---|---|---|---|---|---|"]
+    for e in doc["unused_effect"]:
+        lines.append(f"| {e['variant']} | {', '.join(e['effects'])} | {', '.join(e['compiled_forms'])} | "
+                     f"{e['jit_cold_s']:.1f} s | {e['solve_s']:.2f} s | {e['wall_s']:.1f} s |")
+    cost = doc.get("iteration_cost", [])
+    if cost:
+        lines += ["", "| scene | dofs | assembly F + J | LU (symbolic + numeric) | refactorisation + solve | "
+                  "Newton iteration / LU |", "|---|---|---|---|---|---|"]
+        for c in cost:
+            lines.append(f"| {c['scene']} | {c['dofs']} | {c['assembly_s']:.3f} s | {c['lu_s']:.3f} s | "
+                         f"{c['refactor_solve_s']:.3f} s | {c['iteration_over_lu']:.2f} |")
+    return "\n".join(lines) + "\n"
+
+
+# -- the cost of a Newton iteration ---------------------------------------------
+def iteration_cost(scene_name, cells):
+    """Time one Newton iteration (assemble F and J, numeric LU, solve) against one
+    full LU factorisation (symbolic + numeric, MUMPS) of the same Jacobian, on
+    the scene's mesh replaced by ``cells`` (the scene's degree)."""
+    from petsc4py import PETSc
+    from . import compat
+    from .simulation import Simulation
+    text = (verify.BENCHMARKS / scene_name).read_text()
+    text, n = re.subn(r"^cells = \[.*\]$", f"cells = [{cells[0]}, {cells[1]}]", text, flags=re.M)
+    assert n == 1, scene_name
+    path = Path(tempfile.mkdtemp(prefix="fibershell-cost-")) / scene_name
+    path.write_text(text)
+    sim = Simulation(load(path), log=lambda m: None)
+    p = sim.problem
+    p.compile()
+    p.t.value = 1.0
+    p.update_boundary_values()
+    x = compat.petsc_vector(p.state)
+
+    def clock(f, repeat=3):
+        best = math.inf
+        for _ in range(repeat):
+            start = time.perf_counter()
+            f()
+            best = min(best, time.perf_counter() - start)
+        return best
+
+    def assemble():
+        p._F(None, x, p.b)
+        p._J(None, x, p.A, p.A)
+    assembly = clock(assemble)
+    y = p.b.duplicate()
+
+    def fresh_lu():
+        ksp = PETSc.KSP().create(p.mesh.comm)
+        ksp.setOperators(p.A)
+        ksp.setType("preonly")
+        ksp.getPC().setType("lu")
+        ksp.getPC().setFactorSolverType("mumps")
+        ksp.getPC().setFactorSetUpSolverType()
+        ksp.getPC().getFactorMatrix().setMumpsIcntl(14, 100)
+        ksp.setUp()
+        return ksp
+
+    lu = clock(lambda: fresh_lu().destroy())
+    ksp = fresh_lu()
+
+    def newton_iteration():        # as in SNES: the new J has the same pattern, a numeric refactorisation
+        assemble()
+        ksp.solve(p.b, y)
+    iteration = clock(newton_iteration)
+    ksp.destroy()
+    return {"scene": scene_name, "cells": list(cells), "degree": p.degree, "dofs": p.num_dofs,
+            "assembly_s": assembly, "lu_s": lu, "refactor_solve_s": iteration - assembly,
+            "iteration_s": iteration, "iteration_over_lu": iteration / lu}
+
+
+def fitted_exponent(points) -> float:
+    """Least-squares slope of log(time) against log(dofs)."""
+    xs = [math.log(c["dofs"]) for c in points]
+    ys = [math.log(c["iteration_s"]) for c in points]
+    mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+    return sum((x - mx) * (y - my) for x, y in zip(xs, ys)) / sum((x - mx) ** 2 for x in xs)
+
+
+def plot_iteration_cost(cost, path):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5.6, 4.2))
+    for name in dict.fromkeys(c["scene"] for c in cost):
+        pts = [c for c in cost if c["scene"] == name]
+        d = [c["dofs"] for c in pts]
+        ax.loglog(d, [c["iteration_s"] for c in pts], "o-",
+                  label=f"{name}: Newton iteration (slope {fitted_exponent(pts):.2f})")
+        ax.loglog(d, [c["lu_s"] for c in pts], "s:", label=f"{name}: one LU factorisation")
+    ax.set_xlabel("dofs")
+    ax.set_ylabel("seconds")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    postprocess.save_figure_atomic(fig, path)
+    plt.close(fig)
+
+
+# -- only the effects a scene calls for -------------------------------------------
+GEODESIC_BENDING = """
+[[energy]]
+term = "fibre_bending"
+fibres = ["warp", "weft"]
+mode = "geodesic"
+beta = {beta}
+"""
+
+
+def unused_effect(work: Path, log=say) -> list:
+    """The biaxial membrane scene with in-plane bending left out, given with
+    ``beta_g = 0``, and switched on: each run in a fresh process with an empty
+    JIT cache, so the JIT time is the cold compile of exactly the forms built."""
+    base = (verify.BENCHMARKS / "biaxial.toml").read_text()
+    variants = {"in-plane bending left out": base,
+                "beta_g = 0 given": base + GEODESIC_BENDING.format(beta="0.0"),
+                "beta_g = 1e-3": base + GEODESIC_BENDING.format(beta="1e-3")}
+    rows = []
+    for k, (name, text) in enumerate(variants.items()):
+        run_dir = work / f"effect{k}"
+        run_dir.mkdir()
+        env = {**os.environ, "XDG_CACHE_HOME": str(run_dir / "cache")}
+        result, wall = run_process(text, run_dir, env=env)
+        t = result["timings_s"]
+        rows.append({"variant": name, "effects": result["effects"], "not_built": result["effects_not_built"],
+                     "compiled_forms": t["jit_compiled_forms"], "jit_cold_s": t["jit_cold"],
+                     "solve_s": t["assembly"] + t["linear_solve"], "wall_s": wall, "dofs": result["dofs"],
+                     "F1": result["outputs"]["F1"]})
+        log(f"unused effect, {name}: effects {result['effects']}, cold JIT {t['jit_cold']:.1f} s, "
+            f"whole process {wall:.1f} s")
+    return rows
+
+
+# -- driver -------------------------------------------------------------------------
+COST_MESHES = {"quick": [(8, 8), (16, 16), (32, 32)], "full": [(8, 8), (16, 16), (32, 32), (48, 48), (64, 64)]}
+
+
+def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None) -> dict:
+    """Run the sweep, the unused-effect and the iteration-cost studies; write the
+    JSON, plots and summary to ``out``.  ``benchmarks`` (names) and ``cost_meshes``
+    narrow the study (tests)."""
+    sweep = Sweep(quick=quick, consistent_alphas=(1.0,) if quick else Sweep.consistent_alphas,
+                  inconsistent_alphas=(1.0,) if quick else Sweep.inconsistent_alphas,
+                  benchmarks=benchmarks)
+    runs, jit = [], {}
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="fibershell-bench-") as tmp:
+        for n, config in enumerate(sweep.configs, start=1):
+            work = Path(tmp) / f"run{n}"
+            work.mkdir()
+            name = "{} P{} {}".format(config.benchmark.name, config.degree,
+                                      "consistent" if config.consistent else "penalty-only")
+            row = measure(config, work)
+            if name not in jit:       # the first run of a form set fills the JIT cache: its JIT is the cold one
+                jit[name] = {"cold_s": row["timings_s"]["jit"], "compiled": row["compiled_forms"], "warm": []}
+                if row["compiled_forms"]:                # it compiled: measure the configuration again, warm
+                    row = measure(config, work)
+            jit[name]["warm"].append(row["timings_s"]["jit"])
+            runs.append(row)
+            log(f"[{n}/{len(sweep.configs)} {time.perf_counter() - started:6.0f} s] {name} {row['mesh']} "
+                f"alpha {row['alpha']:g}: {row['dofs']} dofs, error {row['rel_error']:.2e}, "
+                f"{row['wall_s']:.2f} s, Newton {row['newton_iterations']}")
+        effects = unused_effect(Path(tmp), log)
+    for entry in jit.values():
+        warm = sorted(entry.pop("warm"))
+        entry["warm_s"] = warm[len(warm) // 2] if warm else math.nan
+    cost = []
+    for scene_name in ("scordelis_lo.toml", "full_model.toml"):
+        for cells in cost_meshes or COST_MESHES["quick" if quick else "full"]:
+            cost.append(iteration_cost(scene_name, cells))
+            c = cost[-1]
+            log(f"iteration cost {scene_name} {c['dofs']} dofs: iteration {c['iteration_s']:.3f} s, "
+                f"LU {c['lu_s']:.3f} s, ratio {c['iteration_over_lu']:.2f}")
+    doc = {"date": time.strftime("%Y-%m-%d"), "machine": _machine(),
+           "command": "fibershell bench accuracy" + (" --quick" if quick else ""),
+           "runs": runs, "jit": jit, "iteration_cost": cost, "unused_effect": effects,
+           "iteration_exponent": {s: fitted_exponent([c for c in cost if c["scene"] == s])
+                                  for s in dict.fromkeys(c["scene"] for c in cost)},
+           "wall_s": time.perf_counter() - started}
+    with postprocess.atomic_directory(out, MPI.COMM_SELF) as staging:
+        (staging / "accuracy.json").write_text(json.dumps(doc, indent=1))
+        plot_errors(runs, staging / "error_vs_dofs.png", "dofs", "dofs")
+        plot_errors(runs, staging / "error_vs_time.png", "wall_s", "whole-process wall time, warm JIT cache [s]",
+                    front=True)
+        plot_iteration_cost(cost, staging / "iteration_cost.png")
+        (staging / "summary.md").write_text(summary_markdown(doc))
+    return doc
+
+
+def _machine() -> str:
+    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
+                if line.startswith("model name")), "unknown CPU")
+    return f"{os.cpu_count()} cores, {cpu}"

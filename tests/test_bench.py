@@ -1,0 +1,49 @@
+"""``fibershell bench accuracy`` on a narrowed sweep: the files it writes, and the
+convergence orders it measures against the theory (tests, not timings)."""
+import json
+
+import pytest
+
+from fenics_fibershell import bench
+
+pytestmark = pytest.mark.serial
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "accuracy"
+    doc = bench.accuracy(out, quick=True, log=lambda m: None, benchmarks=["scordelis_lo"],
+                         cost_meshes=[(4, 4), (8, 8)])
+    return out, doc
+
+
+def test_the_study_writes_its_json_plots_and_tables(study):
+    out, doc = study
+    for name in ("accuracy.json", "error_vs_dofs.png", "error_vs_time.png", "iteration_cost.png", "summary.md"):
+        assert (out / name).stat().st_size > 0, name
+    stored = json.loads((out / "accuracy.json").read_text())
+    assert len(stored["runs"]) == 2 * 2 * 3             # degree x consistency x meshes
+    assert {r["status"] for r in stored["runs"]} == {"ok"}
+    assert all(r["peak_memory_mib"] > 0 and r["wall_s"] > r["timings_s"]["total"] > 0 for r in stored["runs"])
+    effects = {e["variant"]: e for e in stored["unused_effect"]}
+    assert effects["beta_g = 0 given"]["effects"] == effects["in-plane bending left out"]["effects"]
+    assert "fibre_geodesic[warp]" in effects["beta_g = 1e-3"]["compiled_forms"]
+    assert "fibre_geodesic[warp]" not in effects["beta_g = 0 given"]["compiled_forms"]
+    assert "| scordelis_lo | 0.01 |" in (out / "summary.md").read_text()
+
+
+def test_scordelis_lo_converges_at_the_rates_of_the_theory(study):
+    """Geometrically linear Koiter shell, free-edge deflection against the converged
+    0.3005925 on 4x4, 8x8, 16x16 quarters.  Consistent C0-IP: the expected order
+    of a smooth functional is k for the incomplete (IIPG) variant (k + 1 for the
+    symmetric one); measured 2026-12-13: P2 2.27, 2.18 and P3 4.50, 2.88.  The
+    penalty-only baseline is inconsistent: its error stalls (measured P2 3.79,
+    -0.66; P3 -0.15, 0.04), the last order must stay below 0.5."""
+    _, doc = study
+    groups = bench.series(doc["runs"])
+    p2, p3 = (bench.orders(groups[("scordelis_lo", k, True, 1.0)]) for k in (2, 3))
+    assert 1.6 <= p2[-1] <= 3.4, p2
+    assert 2.5 <= p3[-1] <= 4.4, p3
+    for k in (2, 3):
+        stalled = bench.orders(groups[("scordelis_lo", k, False, 1.0)])
+        assert stalled[-1] < 0.5, (k, stalled)
