@@ -129,13 +129,26 @@ class Sweep:
                         self.configs += [Config(b, m, k, a, consistent) for m in meshes]
 
 
-def run_process(scene_text: str, workdir: Path, env=None) -> tuple[dict, float]:
-    """``fibershell run`` on ``scene_text`` in a fresh process: (result.json, wall seconds)."""
+MPIRUN = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-n"]
+
+
+def fresh_mpi_env(env=None) -> dict:
+    """``env`` (default: this process's) without the variables of a running MPI job,
+    so that an ``mpirun`` started from inside one begins a job of its own."""
+    return {k: v for k, v in (os.environ if env is None else env).items()
+            if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
+
+
+def run_process(scene_text: str, workdir: Path, env=None, ranks=1) -> tuple[dict, float]:
+    """``fibershell run`` on ``scene_text`` in a fresh process (under ``mpirun -n ranks``
+    if ``ranks > 1``): (result.json, wall seconds)."""
     scene = workdir / "scene.toml"
     scene.write_text(scene_text)
+    command = [sys.executable, "-m", "fenics_fibershell.cli", "run", str(scene), "--out", str(workdir / "out")]
+    if ranks > 1:
+        command = [*MPIRUN, str(ranks), *command]
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-m", "fenics_fibershell.cli", "run", str(scene), "--out",
-                           str(workdir / "out")], capture_output=True, text=True, env=env)
+    done = subprocess.run(command, capture_output=True, text=True, env=fresh_mpi_env(env))
     wall = time.perf_counter() - start
     result = workdir / "out" / "result.json"
     if done.returncode not in (0, 1) or not result.is_file():     # 1 with a result: Newton failed
@@ -436,7 +449,7 @@ def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None)
             c = cost[-1]
             log(f"iteration cost {scene_name} {c['dofs']} dofs: iteration {c['iteration_s']:.3f} s, "
                 f"LU {c['lu_s']:.3f} s, ratio {c['iteration_over_lu']:.2f}")
-    doc = {"date": time.strftime("%Y-%m-%d"), "machine": _machine(),
+    doc = {"date": time.strftime("%Y-%m-%d"), "machine": machine(),
            "command": "fibershell bench accuracy" + (" --quick" if quick else ""),
            "runs": runs, "jit": jit, "iteration_cost": cost, "unused_effect": effects,
            "iteration_exponent": {s: fitted_exponent([c for c in cost if c["scene"] == s])
@@ -452,7 +465,8 @@ def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None)
     return doc
 
 
-def _machine() -> str:
+def machine() -> str:
+    """Core count and CPU model of this machine."""
     cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
                 if line.startswith("model name")), "unknown CPU")
     return f"{os.cpu_count()} cores, {cpu}"

@@ -32,13 +32,18 @@ def _verify(args) -> int:
 
 
 def _bench(args) -> int:
-    from .bench import accuracy
     if MPI.COMM_WORLD.size > 1:
-        print("fibershell: error: bench accuracy runs its configurations as serial processes; "
-              "start it without mpirun", file=sys.stderr)
+        print(f"fibershell: error: bench {args.study} starts its configurations as processes of their own "
+              "(under mpirun where a configuration asks for ranks); start it without mpirun", file=sys.stderr)
         return 2
-    doc = accuracy(args.out, quick=args.quick)
-    print(f"wrote {args.out}/accuracy.json, summary.md and 3 plots ({doc['wall_s']:.0f} s)")
+    if args.study == "accuracy":
+        from .bench import accuracy
+        doc = accuracy(args.out, quick=args.quick)
+        print(f"wrote {args.out}/accuracy.json, summary.md and 3 plots ({doc['wall_s']:.0f} s)")
+    else:
+        from .scaling import scale
+        doc = scale(args.out, quick=args.quick, cells=args.cells)
+        print(f"wrote {args.out}/scale.json, scale.png and summary.md ({doc['wall_s']:.0f} s)")
     return 0
 
 
@@ -62,6 +67,12 @@ def main(argv=None) -> int:
                      help="three meshes, default penalty, the penalty-only baseline on Scordelis-Lo only")
     acc.add_argument("--out", default="results/bench-accuracy", help="output directory (replaced whole)")
     acc.set_defaults(run=_bench)
+    sc = bench_sub.add_parser("scale", help="one Newton iteration (assembly, linear solve) and peak memory "
+                                            "against dofs, serial and on 2 ranks, MUMPS and GMRES + ASM")
+    sc.add_argument("--quick", action="store_true", help="two small meshes (7203 and 28227 dofs)")
+    sc.add_argument("--cells", type=int, nargs="+", help="n for the n x n meshes (default 16 32 64 128 193)")
+    sc.add_argument("--out", default="results/bench-scale", help="output directory (replaced whole)")
+    sc.set_defaults(run=_bench)
     args = parser.parse_args(argv)
     try:
         return args.run(args)

@@ -21,15 +21,28 @@ from petsc4py import PETSc
 from . import c1, compat
 from .kinematics import Kinematics
 
-DEFAULT_SNES_OPTIONS = {
+SNES_OPTIONS = {
     "snes_type": "newtonls",
     "snes_linesearch_type": "basic",   # 'bt' stalled on shells (DOLFINX-0.5.2-FACTS.md)
     "snes_divergence_tolerance": -1,   # the default DTOL stops after one step
     # |F| has a round-off floor that grows with stiffness and mesh size: the step
     # test (|dx| < stol |x|) ends Newton there instead of an absolute |F| target.
     "snes_rtol": 1e-10, "snes_atol": 1e-12, "snes_stol": 1e-11, "snes_max_it": 25,
-    "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
-    "mat_mumps_icntl_14": 100,         # workspace headroom (INFOG(1) = -9 otherwise)
+}
+
+# The linear solver of each Newton iteration, by the scene's `solver.linear_solver`
+# (docs/scaling.md has the measurements behind the choice).
+LINEAR_SOLVERS = {
+    # MUMPS LU: the default.  C0-IP Kirchhoff-Love Jacobians are fourth-order
+    # operators with a membrane/bending stiffness ratio ~ (R/t)^2: algebraic
+    # multigrid (GAMG, BoomerAMG) and ILU did not converge on them.
+    "direct": {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
+               "mat_mumps_icntl_14": 100},       # workspace headroom (INFOG(1) = -9 otherwise)
+    # GMRES with overlapping additive Schwarz, one subdomain per rank, each
+    # factorised by MUMPS on its own rank: no distributed factorisation.
+    "iterative": {"ksp_type": "gmres", "ksp_gmres_restart": 100, "ksp_rtol": 1e-8, "ksp_max_it": 400,
+                  "pc_type": "asm", "pc_asm_overlap": 4, "sub_ksp_type": "preonly", "sub_pc_type": "lu",
+                  "sub_pc_factor_mat_solver_type": "mumps", "sub_mat_mumps_icntl_14": 100},
 }
 
 
@@ -348,13 +361,14 @@ class LoadStepper:
     increment, at most ``max_cuts`` times in a row and never below
     ``1/steps / 2^max_cuts``, and the increment doubles
     again (up to ``1/steps``) after a step that took at most ``easy_iterations``.
-    Each step starts from the secant extrapolation of the last two states.  ``options`` are PETSc
-    options (see :data:`DEFAULT_SNES_OPTIONS`) passed through under the prefix
-    ``fibershell_``.
+    Each step starts from the secant extrapolation of the last two states.
+    ``linear_solver`` names one of :data:`LINEAR_SOLVERS`; ``options`` are PETSc
+    options over :data:`SNES_OPTIONS` and it, passed through under the prefix
+    ``fibershell_<id>_``.
     """
 
     def __init__(self, problem: ShellProblem, steps=1, max_cuts=6, options=None, log=print,
-                 easy_iterations=5):
+                 easy_iterations=5, linear_solver="direct"):
         self.problem, self.steps, self.max_cuts, self.log = problem, steps, max_cuts, log
         self.easy_iterations = easy_iterations
         self.min_step = 1.0 / steps / 2 ** max_cuts
@@ -363,9 +377,10 @@ class LoadStepper:
         prefix = f"fibershell_{id(self)}_"
         self.snes.setOptionsPrefix(prefix)
         opts = PETSc.Options()
-        for key, value in {**DEFAULT_SNES_OPTIONS, **(options or {})}.items():
+        for key, value in {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})}.items():
             opts[prefix + key] = value
         self.snes.setFromOptions()
+        self.iterative = self.snes.getKSP().getType() != PETSc.KSP.Type.PREONLY
         self.snes.setFunction(problem._F, problem.b)
         self.snes.setJacobian(problem._J, problem.A)
         self.x = compat.petsc_vector(problem.state).copy()
@@ -383,7 +398,8 @@ class LoadStepper:
         trial.destroy()
         return norm
 
-    def _solve_at(self, t, guess) -> tuple[bool, int]:
+    def _solve_at(self, t, guess) -> tuple[bool, int, int]:
+        """Newton at load ``t`` from ``guess``: (converged, Newton iterations, Krylov iterations)."""
         p = self.problem
         p.t.value = t
         p.update_boundary_values()
@@ -398,7 +414,7 @@ class LoadStepper:
         ok = reason > 0 and finite
         if ok:
             compat.assign_vector(p.state, self.x)
-        return ok, its
+        return ok, its, self.snes.getLinearSolveIterations()
 
     def run(self, on_step=None):
         """Walk the load path; ``on_step(t)`` is called after every converged step.
@@ -419,7 +435,7 @@ class LoadStepper:
                 guess.axpy((target - t) / (t - t_previous), saved - previous)
                 if self._residual_norm(target, guess) > self._residual_norm(target, saved):
                     saved.copy(guess)
-            ok, its = self._solve_at(target, guess)
+            ok, its, linear_its = self._solve_at(target, guess)
             if not ok:
                 compat.assign_vector(p.state, saved)   # the SNES callbacks wrote their iterates into it
                 p.t.value = t
@@ -441,9 +457,10 @@ class LoadStepper:
             if its <= self.easy_iterations:     # grow a cut step back towards 1/steps
                 dt = min(2 * dt, 1.0 / self.steps)
             compat.petsc_vector(p.state).copy(saved)
-            self.history.append({"t": t, "newton_iterations": its})
+            self.history.append({"t": t, "newton_iterations": its, "linear_iterations": linear_its})
+            krylov = f"{linear_its} Krylov iterations, " if self.iterative else ""
             self.log(f"  t = {t:.6g}: converged in {its} Newton iterations "
-                     f"(|F| = {self.snes.getFunctionNorm():.2e})")
+                     f"({krylov}|F| = {self.snes.getFunctionNorm():.2e})")
             if on_step is not None:
                 on_step(t)
         p.t.value = 1.0

@@ -26,6 +26,7 @@ FUNCTIONS = ("sqrt", "sin", "cos", "tan", "exp", "ln", "atan2", "abs")
 COORDINATES = ("x", "y", "t", "r", "phi")
 QUANTITIES = ("H", "kappa", "J", "I1")                        # surface averages
 FIBRE_QUANTITIES = ("lambda", "kappa_n", "kappa_g", "tau_g")  # "lambda[warp]"
+LINEAR_SOLVERS = ("direct", "iterative")      # the keys of problem.LINEAR_SOLVERS
 
 
 class SceneError(ValueError):
@@ -394,6 +395,7 @@ def load(path) -> Scene:
     s.get("max_cuts", int, default=6, check=nonneg)
     if s.get("linear", bool, default=False) and s.out["steps"] != 1:
         raise SceneError(path, "solver.linear", "the geometrically linear problem is solved once: set steps = 1")
+    s.get("linear_solver", str, default="direct", choices=tuple(LINEAR_SOLVERS))
     s.get("options", dict, default={})
     s.finish()
 

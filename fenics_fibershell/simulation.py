@@ -253,7 +253,8 @@ class Simulation:
             self.series[name] = [v]
         # geometrically linear: a single linear solve from the reference state
         options = {"snes_type": "ksponly", **s["options"]} if s["linear"] else s["options"]
-        stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=options, log=self.log)
+        stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=options, log=self.log,
+                              linear_solver=s["linear_solver"])
 
         def record(t):
             self.series["t"].append(t)
@@ -276,6 +277,8 @@ class Simulation:
             "outputs": {k: v[-1] for k, v in self.series.items() if k != "t"},
             "series": self.series, "steps": stepper.history,
             "newton_iterations": [h["newton_iterations"] for h in stepper.history],
+            "linear_solver": s["linear_solver"],
+            "linear_iterations": [h["linear_iterations"] for h in stepper.history],
             "timings_s": {"mesh": t.mesh, "jit": t.jit, "jit_cold": t.jit_cold, "jit_warm": t.jit_warm,
                           "jit_fill": t.jit_fill, "jit_load": t.jit_load,
                           "jit_per_form": t.jit_per_form, "jit_compiled_forms": t.jit_compiled,
