@@ -36,13 +36,14 @@ LINEAR_SOLVERS = {
     # MUMPS LU: the default.  C0-IP Kirchhoff-Love Jacobians are fourth-order
     # operators with a membrane/bending stiffness ratio ~ (R/t)^2: algebraic
     # multigrid (GAMG, BoomerAMG) and ILU did not converge on them.
-    "direct": {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
-               "mat_mumps_icntl_14": 100},       # workspace headroom (INFOG(1) = -9 otherwise)
+    # MUMPS keeps its default workspace relaxation ICNTL(14) = 20%: with 100% its
+    # single allocation for 1e6 P3 dofs on one rank (29 GB) exceeded the 24 GiB.
+    "direct": {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"},
     # GMRES with overlapping additive Schwarz, one subdomain per rank, each
     # factorised by MUMPS on its own rank: no distributed factorisation.
     "iterative": {"ksp_type": "gmres", "ksp_gmres_restart": 100, "ksp_rtol": 1e-8, "ksp_max_it": 400,
                   "pc_type": "asm", "pc_asm_overlap": 4, "sub_ksp_type": "preonly", "sub_pc_type": "lu",
-                  "sub_pc_factor_mat_solver_type": "mumps", "sub_mat_mumps_icntl_14": 100},
+                  "sub_pc_factor_mat_solver_type": "mumps"},
 }
 
 

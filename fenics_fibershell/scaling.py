@@ -71,7 +71,11 @@ def measure(series: Series, cells: int, workdir: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
     if series.blas_threads is not None:
         env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = str(series.blas_threads)
-    result, wall = run_process(scene_text(cells, series.linear_solver), workdir, env=env, ranks=series.ranks)
+    try:
+        result, wall = run_process(scene_text(cells, series.linear_solver), workdir, env=env, ranks=series.ranks)
+    except RuntimeError as crash:      # e.g. killed out of memory: a row of its own, the study goes on
+        return {**asdict(series), "cells": cells, "dofs": 3 * (3 * cells + 1) ** 2,   # P3
+                "status": "crashed", "message": str(crash)[-500:]}
     t = result["timings_s"]
     iterations = sum(result["newton_iterations"]) or 1
     row = {**asdict(series), "cells": cells, "dofs": result["dofs"], "status": result["status"],
@@ -178,9 +182,10 @@ def scale(out: Path, quick=False, log=say, cells=None, series=None) -> dict:
                 work.mkdir()
                 row = measure(s, n, work)
                 rows.append(row)
-                log(f"[{time.perf_counter() - started:6.0f} s] {s.label}, {row['dofs']} dofs: {row['status']}, "
-                    f"Newton iteration {row['iteration_s']:.2f} s (assembly {row['assembly_s']:.2f}, "
-                    f"solve {row['solve_s']:.2f}), peak memory {row['peak_memory_mib'] / 1024:.2f} GiB")
+                said = (f"Newton iteration {row['iteration_s']:.2f} s (assembly {row['assembly_s']:.2f}, "
+                        f"solve {row['solve_s']:.2f}), peak memory {row['peak_memory_mib'] / 1024:.2f} GiB"
+                        if "iteration_s" in row else row["message"])
+                log(f"[{time.perf_counter() - started:6.0f} s] {s.label}, {row['dofs']} dofs: {row['status']}, {said}")
     doc = {"date": time.strftime("%Y-%m-%d"), "machine": machine(),
            "command": "fibershell bench scale" + (" --quick" if quick else ""), "scene": SCENE,
            "runs": rows, "speedup": speedups(rows), "agreement": agreement(rows),

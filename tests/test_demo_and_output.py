@@ -1,7 +1,8 @@
-"""The demo runs serially and under mpirun -n 2 with the same numbers, and result
-directories are written whole or not at all."""
+"""Every demo runs serially and under mpirun -n 2 with the same numbers (to solver
+tolerance) and writes its files once; result directories are written whole or
+not at all."""
 import json
-import os
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -10,46 +11,70 @@ import pytest
 from mpi4py import MPI
 
 from fenics_fibershell import postprocess
+from fenics_fibershell.bench import MPIRUN, fresh_mpi_env
 
 ROOT = Path(__file__).resolve().parent.parent
-MPIRUN = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-n", "2"]
+
+# demo -> (small arguments, JSON it writes, files it writes)
+DEMOS = {
+    "inplane_bending_strip.py": (["--betas", "1e-3"], "strip.json", ["strip.png", "fields/displacement.pvd"]),
+    "expanding_circle.py": (["--h", "0.3", "--steps", "3"], "measures.json",
+                            ["measures.png", "fields/curvatures.pvd", "fields/displacement.pvd"]),
+    "bias_extension/study.py": (["--meshes", "8"], "bias_extension.json",
+                                ["force_displacement.png", "zones_along_path.png", "shear_maps.png", "profiles.png"]),
+}
+# what may differ between a serial and a parallel run
+RUN_DEPENDENT = {"timings_s", "peak_memory_mib", "ranks", "versions", "wall_s", "scene_file", "linear_iterations"}
 
 
-def run_demo(out, prefix=()):
-    cmd = [*prefix, sys.executable, str(ROOT / "demos" / "expanding_circle.py"), "--out", str(out),
-           "--h", "0.3", "--steps", "3"]
-    # A fresh mpirun must not inherit this (singleton) MPI process's environment.
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+def run_demo(demo, out, ranks=1):
+    args, result_json, _ = DEMOS[demo]
+    cmd = [sys.executable, str(ROOT / "demos" / demo), "--out", str(out), *args]
+    if ranks > 1:
+        cmd = [*MPIRUN, str(ranks), *cmd]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=fresh_mpi_env())
     assert result.returncode == 0, result.stdout + result.stderr
-    return json.loads((out / "measures.json").read_text())
+    return json.loads((out / result_json).read_text())
+
+
+def assert_same_numbers(a, b, where="result", rel=1e-7, floor=1e-9):
+    """Equal structure, strings and flags; numbers within ``rel`` (relative) or ``floor`` (absolute)."""
+    if isinstance(a, dict):
+        assert sorted(a) == sorted(b), f"{where}: keys {sorted(a)} != {sorted(b)}"
+        for key in a:
+            if key not in RUN_DEPENDENT:
+                assert_same_numbers(a[key], b[key], f"{where}.{key}", rel, floor)
+    elif isinstance(a, list):
+        assert len(a) == len(b), f"{where}: lengths {len(a)} != {len(b)}"
+        for k, (x, y) in enumerate(zip(a, b)):
+            assert_same_numbers(x, y, f"{where}[{k}]", rel, floor)
+    elif isinstance(a, float) or isinstance(b, float):
+        assert math.isclose(a, b, rel_tol=rel, abs_tol=floor), f"{where}: {a!r} (serial) != {b!r} (2 ranks)"
+    else:
+        assert a == b, f"{where}: {a!r} (serial) != {b!r} (2 ranks)"
+
+
+def test_every_demo_has_an_mpi_test():
+    demos = {str(p.relative_to(ROOT / "demos")) for p in (ROOT / "demos").rglob("*.py")}
+    assert demos == set(DEMOS)
 
 
 @pytest.mark.serial
-def test_demo_serial_and_mpi_agree_with_closed_forms(tmp_path):
-    serial = run_demo(tmp_path / "serial")
-    parallel = run_demo(tmp_path / "mpi", MPIRUN)
-    assert parallel["ranks"] == 2 and serial["dofs"] == parallel["dofs"]
-    for result in (serial, parallel):
-        for name, err in result["max_error_vs_closed_form"].items():
+@pytest.mark.parametrize("demo", sorted(DEMOS))
+def test_demo_under_mpi_gives_the_serial_numbers(tmp_path, demo):
+    serial = run_demo(demo, tmp_path / "serial")
+    parallel = run_demo(demo, tmp_path / "mpi", ranks=2)
+    assert_same_numbers(serial, parallel)
+    for name in DEMOS[demo][2]:
+        assert (tmp_path / "mpi" / name).is_file(), name
+    assert not [p.name for p in tmp_path.iterdir() if p.name.startswith(".")], "staging directories left behind"
+    if demo == "expanding_circle.py":
+        assert parallel["ranks"] == 2
+        for name, err in parallel["max_error_vs_closed_form"].items():
             assert err < 1e-10, f"{name}: {err}"
-    for a, b in zip(serial["rows"], parallel["rows"]):
-        for name in a:
-            assert abs(a[name] - b[name]) < 1e-12, name
-    for f in ("measures.png", "fields/curvatures.pvd", "fields/displacement.pvd"):
-        assert (tmp_path / "mpi" / f).is_file()
-
-
-@pytest.mark.serial
-def test_flagship_demo_under_mpi(tmp_path):
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
-    cmd = [*MPIRUN, sys.executable, str(ROOT / "demos" / "inplane_bending_strip.py"), "--out", str(tmp_path / "o"),
-           "--betas", "1e-3"]
-    run = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
-    assert run.returncode == 0, run.stdout + run.stderr
-    sweep = json.loads((tmp_path / "o" / "strip.json").read_text())["sweep"]
-    assert abs(sweep[0]["tip_uy"] / sweep[0]["beam"] - 1) < 0.01
-    assert (tmp_path / "o" / "strip.png").is_file()
+    if demo == "inplane_bending_strip.py":
+        tip = json.loads((tmp_path / "mpi" / "strip.json").read_text())["sweep"][0]
+        assert abs(tip["tip_uy"] / tip["beam"] - 1) < 0.01
 
 
 def shared(tmp_path):

@@ -55,6 +55,8 @@ BAD = [
     ("point outside the mesh",
      BIAXIAL + '\n[[output.point]]\nname = "w"\npoint = [5.0, 0.5]\ncomponent = "z"\n',
      "output.point[0].point", "lies outside the rectangle"),
+    ("unknown linear solver", BIAXIAL.replace("steps = 4", 'steps = 4\nlinear_solver = "cg"'),
+     "solver.linear_solver", "must be one of direct, iterative"),
     ("zero moment axis",
      BIAXIAL + '\n[[output.reaction_moment]]\nname = "M"\nedge = "left"\naxis = [0, 0, 0]\npoint = [0, 0, 0]\n',
      "output.reaction_moment[0].axis", "must not be zero"),
@@ -276,3 +278,24 @@ def test_a_scene_whose_every_term_has_zero_stiffness_is_refused(tmp_path):
     path.write_text(text)
     with pytest.raises(SceneError, match="energy: every energy term has zero stiffness"):
         Simulation(load(path), comm, log=lambda m: None)
+
+
+def test_scene_and_problem_know_the_same_linear_solvers():
+    from fenics_fibershell import problem, scene
+    assert scene.LINEAR_SOLVERS == tuple(problem.LINEAR_SOLVERS)
+
+
+def test_iterative_linear_solver_gives_the_direct_result(tmp_path):
+    """GMRES + additive Schwarz reproduces the MUMPS run of the Scordelis-Lo roof
+    (to 1e-7 of the deflection), here and under mpirun -n 2 (the MPI phase)."""
+    from fenics_fibershell.simulation import Simulation
+    from scenes import variant
+    results = {}
+    for solver in ("direct", "iterative"):
+        path = variant(tmp_path, "scordelis_lo.toml", **{"^linear = true$": f'linear = true\nlinear_solver = "{solver}"'})
+        results[solver] = Simulation(load(path), comm, log=lambda m: None).run()
+    direct, iterative = results["direct"], results["iterative"]
+    assert iterative["status"] == "ok" and iterative["linear_solver"] == "iterative"
+    assert iterative["outputs"]["w_free_edge"] == pytest.approx(direct["outputs"]["w_free_edge"], rel=1e-7)
+    assert direct["linear_iterations"] == direct["newton_iterations"] == [1]
+    assert iterative["linear_iterations"][0] >= 1

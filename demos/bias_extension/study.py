@@ -153,10 +153,11 @@ def main():
     parser = argparse.ArgumentParser(description="bias extension: shear zones and their width")
     parser.add_argument("--out", default="results/bias_extension")
     parser.add_argument("--quick", action="store_true", help="two meshes instead of four")
+    parser.add_argument("--meshes", type=int, nargs="+", help="n for the n x 2n meshes (default 8 12 16 24)")
     parser.add_argument("--beta-g", type=float, default=1e-4)
     args = parser.parse_args()
     log = (lambda m: print(m, flush=True)) if comm.rank == 0 else (lambda m: None)
-    meshes = (8, 16) if args.quick else (8, 12, 16, 24)
+    meshes = args.meshes or ((8, 16) if args.quick else (8, 12, 16, 24))
     runs, maps = [], {}
     for beta_g in (args.beta_g, 0.0):
         for cells in meshes:
