@@ -139,14 +139,11 @@ def fresh_mpi_env(env=None) -> dict:
             if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
 
 
-def run_process(scene_text: str, workdir: Path, env=None, ranks=1) -> tuple[dict, float]:
-    """``fibershell run`` on ``scene_text`` in a fresh process (under ``mpirun -n ranks``
-    if ``ranks > 1``): (result.json, wall seconds)."""
+def run_process(scene_text: str, workdir: Path, env=None) -> tuple[dict, float]:
+    """``fibershell run`` on ``scene_text`` in a fresh process: (result.json, wall seconds)."""
     scene = workdir / "scene.toml"
     scene.write_text(scene_text)
     command = [sys.executable, "-m", "fenics_fibershell.cli", "run", str(scene), "--out", str(workdir / "out")]
-    if ranks > 1:
-        command = [*MPIRUN, str(ranks), *command]
     start = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True, env=fresh_mpi_env(env))
     wall = time.perf_counter() - start

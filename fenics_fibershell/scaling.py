@@ -1,23 +1,22 @@
-"""``fibershell bench scale``: one Newton iteration against dofs, serial and on 2 ranks.
+"""``fibershell bench scale``: Newton iterations against dofs, serial and on 2 ranks.
 
-The scene is the Scordelis–Lo roof (Koiter shell, P3, geometrically linear:
-exactly one Newton iteration) on ``n x n`` meshes up to over a million dofs.
-Every configuration is one whole ``fibershell run`` process, under
-``mpirun -n R`` for ``R`` ranks, so the numbers are the code's own timers
-from ``result.json``:
+The scene is the Scordelis–Lo roof (Koiter shell, P3) on ``n x n`` meshes up
+to over a million dofs.  Every configuration is a process of its own (under
+``mpirun -n R`` for ``R`` ranks, :func:`worker`) that builds and compiles the
+scene and times two Newton iterations at full load, as SNES does them:
 
-* **assembly**: residual and Jacobian (the SNES callbacks);
-* **solve**: the linear solve: for MUMPS analysis (ordering), numeric
-  factorisation and triangular solves; for GMRES + ASM the subdomain
+* **assembly**: residual and Jacobian;
+* **linear solve**: for MUMPS the *first* iteration runs the analysis
+  (ordering) and the numeric factorisation, a *later* one only the numeric
+  factorisation on the same sparsity; for GMRES + ASM the subdomain
   factorisations and the Krylov iterations;
 * **peak memory**: resident set size, summed over the ranks.
 
+The first iteration solves the geometrically linear problem (the verified
+benchmark value); the second is a Newton iteration of the nonlinear one.
 Ranks run with one BLAS thread each (``OPENBLAS_NUM_THREADS=1``), so ``R``
 ranks use ``R`` cores and the speed-up is a strong-scaling one.  One more
 serial series leaves OpenBLAS its default threads, as a plain serial run has.
-
-Later Newton iterations of a nonlinear scene reuse the MUMPS analysis of the
-first (same sparsity), so the iteration timed here, the first, is the dearest.
 
 Writes ``scale.json``, ``scale.png`` and ``summary.md`` (the tables of docs/scaling.md).
 """
@@ -26,6 +25,8 @@ from __future__ import annotations
 import json
 import os
 import re
+import subprocess
+import sys
 import tempfile
 import time
 from dataclasses import asdict, dataclass
@@ -34,7 +35,8 @@ from pathlib import Path
 from mpi4py import MPI
 
 from . import postprocess, verify
-from .bench import machine, run_process, say
+from .bench import MPIRUN, fresh_mpi_env, machine, say
+from .scene import EDGE_COMPONENTS, load
 
 SCENE = "scordelis_lo.toml"
 # n x n cells, P3: 3 (3n + 1)^2 dofs: 7203, 28227, 111747, 444675, 1009200
@@ -43,62 +45,124 @@ CELLS = {"full": [16, 32, 64, 128, 193], "quick": [8, 16]}
 
 @dataclass(frozen=True)
 class Series:
-    """One way to run every mesh: ranks, linear solver, BLAS threads per rank (None: OpenBLAS' default)."""
+    """One way to run the meshes: ranks, linear solver, BLAS threads per rank
+    (None: OpenBLAS' default), and the largest ``n`` it runs (None: all)."""
     label: str
     ranks: int
     linear_solver: str
     blas_threads: int | None = 1
+    largest: int | None = None
 
 
 SERIES = [Series("serial, MUMPS", 1, "direct"),
           Series("2 ranks, MUMPS", 2, "direct"),
           Series("2 ranks, GMRES + ASM", 2, "iterative"),
-          Series("serial, MUMPS, default BLAS threads", 1, "direct", None)]
+          Series("serial, MUMPS, default BLAS threads", 1, "direct", None, largest=128)]
 
 
 def scene_text(cells: int, linear_solver: str) -> str:
     """The Scordelis–Lo scene on ``cells x cells`` with ``linear_solver``."""
     text = (verify.BENCHMARKS / SCENE).read_text()
     text, n = re.subn(r"^cells = \[8, 8\]$", f"cells = [{cells}, {cells}]", text, flags=re.M)
-    text, m = re.subn(r"^linear = true$", f'linear = true\nlinear_solver = "{linear_solver}"\nmax_cuts = 0',
-                      text, flags=re.M)
+    text, m = re.subn(r"^linear = true$", f'linear = true\nlinear_solver = "{linear_solver}"', text, flags=re.M)
     assert n == m == 1, "the scene's mesh or solver line changed"
     return text
 
 
+def worker(scene_path, json_path, comm=MPI.COMM_WORLD) -> dict:
+    """Time two Newton iterations of the scene at ``t = 1`` in this process (every
+    rank of ``comm`` takes part) and write them to ``json_path`` (rank 0).
+
+    Each iteration assembles F and J, sets up the scene's linear solver on J and
+    solves ``J dx = F``, ``x -= dx``, as SNES does; the point outputs are read
+    after the first (the geometrically linear solution)."""
+    from petsc4py import PETSc
+    from . import compat
+    from .problem import LINEAR_SOLVERS
+    from .simulation import Simulation, peak_memory_mib
+    start = time.perf_counter()
+    scene = load(scene_path)
+    sim = Simulation(scene, comm, log=lambda m: None)
+    p = sim.problem
+    p.compile()
+    setup_s = time.perf_counter() - start
+    p.t.value = 1.0
+    p.update_boundary_values()
+    x = compat.petsc_vector(p.state).copy()
+    compat.set_bc_values(x, p.bcs)
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOptionsPrefix("fibershell_scale_")
+    options = PETSc.Options()
+    for key, value in LINEAR_SOLVERS[scene["solver"]["linear_solver"]].items():
+        options["fibershell_scale_" + key] = value
+    ksp.setOperators(p.A)
+    ksp.setFromOptions()
+    dx, iterations, outputs = x.duplicate(), [], {}
+    for k in range(2):
+        t0 = time.perf_counter()
+        p._F(None, x, p.b)
+        p._J(None, x, p.A, p.A)
+        t1 = time.perf_counter()
+        ksp.setUp()                  # MUMPS: analysis + factorisation, later numeric factorisation only
+        ksp.solve(p.b, dx)
+        t2 = time.perf_counter()
+        if ksp.getConvergedReason() <= 0:
+            raise RuntimeError(f"linear solve {k + 1} failed (KSP reason {ksp.getConvergedReason()})")
+        x.axpy(-1.0, dx)
+        iterations.append({"assembly_s": comm.allreduce(t1 - t0, op=MPI.MAX),
+                           "solve_s": comm.allreduce(t2 - t1, op=MPI.MAX),
+                           "krylov_iterations": ksp.getIterationNumber()})
+        if k == 0:
+            compat.assign_vector(p.state, x)
+            u = p.displacement()
+            for r in scene["output"]["point"]:
+                outputs[r["name"]] = float(compat.point_value(u, r["point"])[EDGE_COMPONENTS[r["component"]]])
+    result = {"dofs": p.num_dofs, "ranks": comm.size, "setup_s": setup_s, "jit_s": p.timings.jit,
+              "iterations": iterations, "outputs": outputs, "peak_memory_mib": peak_memory_mib(comm)}
+    postprocess.write_json(json_path, result, comm)
+    return result
+
+
 def measure(series: Series, cells: int, workdir: Path) -> dict:
-    """Run one configuration; its timings per Newton iteration and its memory."""
+    """Run one configuration in processes of its own; its iterations and memory."""
     env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
     if series.blas_threads is not None:
         env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = str(series.blas_threads)
-    try:
-        result, wall = run_process(scene_text(cells, series.linear_solver), workdir, env=env, ranks=series.ranks)
-    except RuntimeError as crash:      # e.g. killed out of memory: a row of its own, the study goes on
-        return {**asdict(series), "cells": cells, "dofs": 3 * (3 * cells + 1) ** 2,   # P3
-                "status": "crashed", "message": str(crash)[-500:]}
-    t = result["timings_s"]
-    iterations = sum(result["newton_iterations"]) or 1
-    row = {**asdict(series), "cells": cells, "dofs": result["dofs"], "status": result["status"],
-           "newton_iterations": sum(result["newton_iterations"]),
-           "krylov_iterations": sum(result["linear_iterations"]),
-           "assembly_s": t["assembly"] / iterations, "solve_s": t["linear_solve"] / iterations,
-           "mesh_s": t["mesh"], "jit_s": t["jit"], "wall_s": wall,
-           "peak_memory_mib": result["peak_memory_mib"]["total"],
-           "peak_memory_max_rank_mib": result["peak_memory_mib"]["max_rank"],
-           "w_free_edge": result["outputs"]["w_free_edge"]}
+    scene, out = workdir / "scene.toml", workdir / "iterations.json"
+    scene.write_text(scene_text(cells, series.linear_solver))
+    command = [sys.executable, "-m", "fenics_fibershell.scaling", str(scene), str(out)]
+    if series.ranks > 1:
+        command = [*MPIRUN, str(series.ranks), *command]
+    start = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True, env=fresh_mpi_env(env))
+    row = {**asdict(series), "cells": cells, "wall_s": time.perf_counter() - start}
+    if done.returncode != 0 or not out.is_file():   # e.g. out of memory: a row of its own, the study goes on
+        return {**row, "status": "failed", "message": f"exit code {done.returncode}: {done.stderr[-800:]}"}
+    result = json.loads(out.read_text())
+    first, later = result["iterations"]
+    row.update(status="ok", dofs=result["dofs"], setup_s=result["setup_s"], jit_s=result["jit_s"],
+               first_assembly_s=first["assembly_s"], first_solve_s=first["solve_s"],
+               assembly_s=later["assembly_s"], solve_s=later["solve_s"],
+               krylov_iterations=[first["krylov_iterations"], later["krylov_iterations"]],
+               peak_memory_mib=result["peak_memory_mib"]["total"],
+               peak_memory_max_rank_mib=result["peak_memory_mib"]["max_rank"],
+               w_free_edge=result["outputs"]["w_free_edge"])
+    row["first_iteration_s"] = row["first_assembly_s"] + row["first_solve_s"]
     row["iteration_s"] = row["assembly_s"] + row["solve_s"]
     return row
 
 
 def speedups(rows, base="serial, MUMPS", parallel="2 ranks, MUMPS") -> list:
-    """Per mesh: serial over parallel seconds per Newton iteration, total, assembly and solve."""
+    """Per mesh: serial over parallel seconds, for a later Newton iteration (and its
+    assembly and linear solve) and for the first."""
     by = {(r["label"], r["cells"]): r for r in rows if r["status"] == "ok"}
     out = []
     for cells in dict.fromkeys(r["cells"] for r in rows):
         s, p = by.get((base, cells)), by.get((parallel, cells))
         if s and p:
             out.append({"cells": cells, "dofs": s["dofs"], "iteration": s["iteration_s"] / p["iteration_s"],
-                        "assembly": s["assembly_s"] / p["assembly_s"], "solve": s["solve_s"] / p["solve_s"]})
+                        "assembly": s["assembly_s"] / p["assembly_s"], "solve": s["solve_s"] / p["solve_s"],
+                        "first_iteration": s["first_iteration_s"] / p["first_iteration_s"]})
     return out
 
 
@@ -122,12 +186,13 @@ def plot(rows, path):
         d = [r["dofs"] for r in pts]
         colour = f"C{k}"
         ax_it.loglog(d, [r["iteration_s"] for r in pts], "o-", color=colour, label=label)
+        ax_it.loglog(d, [r["first_iteration_s"] for r in pts], "x:", color=colour, alpha=0.6)
         ax_mem.loglog(d, [r["peak_memory_mib"] / 1024 for r in pts], "o-", color=colour, label=label)
         if label in ("serial, MUMPS", "2 ranks, MUMPS"):
             ax_split.loglog(d, [r["assembly_s"] for r in pts], "s--", color=colour, label=f"{label}: assembly")
             ax_split.loglog(d, [r["solve_s"] for r in pts], "^:", color=colour, label=f"{label}: linear solve")
-    ax_it.set_title("one Newton iteration (assembly + linear solve)")
-    ax_split.set_title("assembly and linear solve")
+    ax_it.set_title("Newton iteration (o later, x first)")
+    ax_split.set_title("later Newton iteration: assembly and linear solve")
     ax_mem.set_title("peak memory, all ranks")
     for ax in (ax_it, ax_split):
         ax.set_ylabel("seconds")
@@ -146,25 +211,27 @@ def summary_markdown(doc) -> str:
     by = {(r["label"], r["cells"]): r for r in rows}
     labels = list(dict.fromkeys(r["label"] for r in rows))
     lines = [f"Measured {doc['date']} on {doc['machine']} (`{doc['command']}`, {doc['wall_s']:.0f} s).", "",
-             "Seconds per Newton iteration, assembly + linear solve, and peak memory (GiB, all ranks):", "",
+             "Seconds per later Newton iteration = assembly + linear solve [first iteration], and peak memory "
+             "(GiB, all ranks):", "",
              "| cells | dofs | " + " | ".join(labels) + " |",
              "|---:|---:|" + "---|" * len(labels)]
     for cells in dict.fromkeys(r["cells"] for r in rows):
-        cols = []
+        cols, dofs = [], 3 * (3 * cells + 1) ** 2      # P3
         for label in labels:
             r = by.get((label, cells))
             if r is None or r["status"] != "ok":
-                cols.append(r["status"] if r else "")
+                cols.append(r["status"] if r else "not run")
                 continue
-            krylov = f", {r['krylov_iterations']} Krylov its" if r["linear_solver"] == "iterative" else ""
-            cols.append(f"{r['iteration_s']:.2f} = {r['assembly_s']:.2f} + {r['solve_s']:.2f}"
-                        f" ({r['peak_memory_mib'] / 1024:.2f} GiB{krylov})")
-        dofs = next(r["dofs"] for r in rows if r["cells"] == cells)
+            krylov = f", Krylov its {r['krylov_iterations'][0]}/{r['krylov_iterations'][1]}" \
+                if r["linear_solver"] == "iterative" else ""
+            cols.append(f"{r['iteration_s']:.2f} = {r['assembly_s']:.2f} + {r['solve_s']:.2f} "
+                        f"[{r['first_iteration_s']:.2f}] ({r['peak_memory_mib'] / 1024:.2f} GiB{krylov})")
         lines.append(f"| {cells} x {cells} | {dofs} | " + " | ".join(cols) + " |")
     lines += ["", "Speed-up on 2 ranks (MUMPS, one BLAS thread per rank):", "",
-              "| dofs | Newton iteration | assembly | linear solve |", "|---:|---:|---:|---:|"]
-    lines += [f"| {s['dofs']} | {s['iteration']:.2f} | {s['assembly']:.2f} | {s['solve']:.2f} |"
-              for s in doc["speedup"]]
+              "| dofs | later Newton iteration | its assembly | its linear solve | first iteration |",
+              "|---:|---:|---:|---:|---:|"]
+    lines += [f"| {s['dofs']} | {s['iteration']:.2f} | {s['assembly']:.2f} | {s['solve']:.2f} | "
+              f"{s['first_iteration']:.2f} |" for s in doc["speedup"]]
     lines += ["", f"Largest relative spread of the free-edge deflection between series on one mesh: "
               f"{doc['agreement']:.1e}."]
     return "\n".join(lines) + "\n"
@@ -178,14 +245,17 @@ def scale(out: Path, quick=False, log=say, cells=None, series=None) -> dict:
     with tempfile.TemporaryDirectory(prefix="fibershell-scale-") as tmp:
         for n in cells:
             for s in series:
+                if s.largest is not None and n > s.largest:
+                    continue
                 work = Path(tmp) / f"{s.ranks}-{s.linear_solver}-{s.blas_threads}-{n}"
                 work.mkdir()
                 row = measure(s, n, work)
                 rows.append(row)
-                said = (f"Newton iteration {row['iteration_s']:.2f} s (assembly {row['assembly_s']:.2f}, "
-                        f"solve {row['solve_s']:.2f}), peak memory {row['peak_memory_mib'] / 1024:.2f} GiB"
-                        if "iteration_s" in row else row["message"])
-                log(f"[{time.perf_counter() - started:6.0f} s] {s.label}, {row['dofs']} dofs: {row['status']}, {said}")
+                said = (f"later Newton iteration {row['iteration_s']:.2f} s (assembly {row['assembly_s']:.2f}, "
+                        f"solve {row['solve_s']:.2f}), first {row['first_iteration_s']:.2f} s, "
+                        f"peak memory {row['peak_memory_mib'] / 1024:.2f} GiB" if row["status"] == "ok"
+                        else row["message"])
+                log(f"[{time.perf_counter() - started:6.0f} s] {s.label}, {n} x {n} cells: {row['status']}, {said}")
     doc = {"date": time.strftime("%Y-%m-%d"), "machine": machine(),
            "command": "fibershell bench scale" + (" --quick" if quick else ""), "scene": SCENE,
            "runs": rows, "speedup": speedups(rows), "agreement": agreement(rows),
@@ -195,3 +265,7 @@ def scale(out: Path, quick=False, log=say, cells=None, series=None) -> dict:
         plot(rows, staging / "scale.png")
         (staging / "summary.md").write_text(summary_markdown(doc))
     return doc
+
+
+if __name__ == "__main__":          # one configuration: python -m fenics_fibershell.scaling SCENE JSON
+    worker(sys.argv[1], sys.argv[2])
