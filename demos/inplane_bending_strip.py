@@ -69,6 +69,7 @@ with postprocess.atomic_directory(args.out, comm) as out:
     postprocess.write_json(out / "strip.json", {"sweep": rows, "large_moment": {
         "M": M_large, "series": large["series"], "newton_iterations": large["newton_iterations"],
         "timings_s": large["timings_s"]}}, comm)
+    sim.write_fields(out / "fields")         # the rolled-up strip: u, stretch, kappa_g, ..., tau^ab, Mbar0^ab
     gathered = comm.gather(shape[1]["x"], root=0)
     if comm.rank == 0:
         points = np.concatenate(gathered)
@@ -94,4 +95,4 @@ with postprocess.atomic_directory(args.out, comm) as out:
         axes[1].set_ylabel("y")
         fig.tight_layout()
         postprocess.save_figure_atomic(fig, out / "strip.png")
-log(f"wrote {args.out}/strip.json and strip.png")
+log(f"wrote {args.out}/strip.json, strip.png and fields/*.pvd (the rolled-up strip, VTK)")

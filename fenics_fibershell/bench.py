@@ -363,13 +363,7 @@ def plot_iteration_cost(cost, path):
         ax.loglog(d, [c["iteration_s"] for c in pts], "o-",
                   label=f"{name}: Newton iteration (slope {fitted_exponent(pts):.2f})")
         ax.loglog(d, [c["lu_s"] for c in pts], "s:", label=f"{name}: one LU factorisation")
-    ax.set_xlabel("dofs")
-    ax.set_ylabel("seconds")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
-    fig.tight_layout()
-    postprocess.save_figure_atomic(fig, path)
-    plt.close(fig)
+    postprocess.save_dofs_figure(fig, [ax], path, ["seconds"])
 
 
 # -- only the effects a scene calls for -------------------------------------------

@@ -112,6 +112,20 @@ def save_figure_atomic(fig, path, comm=None) -> None:
     write_atomic(path, buffer.getvalue())
 
 
+def save_dofs_figure(fig, axes, path, ylabels) -> None:
+    """Finish log-log plots against dofs (axis labels, grid, legend), save ``fig``
+    atomically and close it; ``ylabels`` one per axis."""
+    import matplotlib.pyplot as plt
+    for ax, ylabel in zip(axes, ylabels):
+        ax.set_xlabel("dofs")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_figure_atomic(fig, path)
+    plt.close(fig)
+
+
 @contextmanager
 def atomic_directory(path, comm: MPI.Comm = MPI.COMM_WORLD):
     """Yield a staging directory that replaces ``path`` only if the block succeeds.

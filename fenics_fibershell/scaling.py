@@ -194,16 +194,7 @@ def plot(rows, path):
     ax_it.set_title("Newton iteration (o later, x first)")
     ax_split.set_title("later Newton iteration: assembly and linear solve")
     ax_mem.set_title("peak memory, all ranks")
-    for ax in (ax_it, ax_split):
-        ax.set_ylabel("seconds")
-    ax_mem.set_ylabel("GiB")
-    for ax in (ax_it, ax_split, ax_mem):
-        ax.set_xlabel("dofs")
-        ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    postprocess.save_figure_atomic(fig, path)
-    plt.close(fig)
+    postprocess.save_dofs_figure(fig, [ax_it, ax_split, ax_mem], path, ["seconds", "seconds", "GiB"])
 
 
 def summary_markdown(doc) -> str:

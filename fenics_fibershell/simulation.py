@@ -320,6 +320,14 @@ class Simulation:
             out.append(fn)
         return [p.displacement()], out
 
+    def write_fields(self, directory):
+        """:meth:`fields` as VTK Lagrange cells: ``directory/displacement.pvd`` and,
+        if there are any, ``directory/fibres.pvd`` (collective: every rank calls it)."""
+        vector, scalars = self.fields()
+        compat.write_vtk(Path(directory) / "displacement.pvd", self.mesh, vector)
+        if scalars:
+            compat.write_vtk(Path(directory) / "fibres.pvd", self.mesh, scalars)
+
 
 def plot_load_curves(result, path):
     import matplotlib
@@ -350,8 +358,5 @@ def run_scene(path, out, comm=MPI.COMM_WORLD, log=None) -> dict:
         if comm.rank == 0 and len(result["series"]["t"]) > 1 and len(result["series"]) > 1:
             plot_load_curves(result, staging / "load_curves.png")
         if scene["output"]["vtk"]:
-            vector, scalars = sim.fields()
-            compat.write_vtk(Path(staging) / "fields" / "displacement.pvd", sim.mesh, vector)
-            if scalars:
-                compat.write_vtk(Path(staging) / "fields" / "fibres.pvd", sim.mesh, scalars)
+            sim.write_fields(Path(staging) / "fields")
     return result

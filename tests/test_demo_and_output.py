@@ -17,14 +17,16 @@ ROOT = Path(__file__).resolve().parent.parent
 
 # demo -> (small arguments, JSON it writes, files it writes)
 DEMOS = {
-    "inplane_bending_strip.py": (["--betas", "1e-3"], "strip.json", ["strip.png", "fields/displacement.pvd"]),
+    "inplane_bending_strip.py": (["--betas", "1e-3"], "strip.json",
+                                 ["strip.png", "fields/displacement.pvd", "fields/fibres.pvd"]),
     "expanding_circle.py": (["--h", "0.3", "--steps", "3"], "measures.json",
                             ["measures.png", "fields/curvatures.pvd", "fields/displacement.pvd"]),
     "bias_extension/study.py": (["--meshes", "8"], "bias_extension.json",
                                 ["force_displacement.png", "zones_along_path.png", "shear_maps.png", "profiles.png"]),
 }
 # what may differ between a serial and a parallel run
-RUN_DEPENDENT = {"timings_s", "peak_memory_mib", "ranks", "versions", "wall_s", "scene_file", "linear_iterations"}
+RUN_DEPENDENT = {"timings_s", "jit_s", "wall_time_s", "peak_memory_mib", "ranks", "versions", "scene_file",
+                 "linear_iterations"}
 
 
 def run_demo(demo, out, ranks=1):

@@ -28,20 +28,21 @@ def test_the_study_writes_its_json_plot_and_table(study):
     assert sorted({r["dofs"] for r in runs}) == [3 * (3 * n + 1) ** 2 for n in scaling.CELLS["quick"]]
     assert {r["ranks"] for r in runs} == {1, 2}
     for r in runs:
-        assert r["newton_iterations"] == 1           # the geometrically linear roof: one Newton iteration
         assert r["iteration_s"] == pytest.approx(r["assembly_s"] + r["solve_s"])
+        assert r["first_iteration_s"] == pytest.approx(r["first_assembly_s"] + r["first_solve_s"])
         assert r["peak_memory_mib"] >= r["peak_memory_max_rank_mib"] > 0
         if r["linear_solver"] == "direct":
-            assert r["krylov_iterations"] == 1
+            assert r["krylov_iterations"] == [1, 1]
         else:
-            assert r["krylov_iterations"] >= 1
+            assert min(r["krylov_iterations"]) >= 1
     assert [s["dofs"] for s in stored["speedup"]] == sorted({r["dofs"] for r in runs})
     assert "| 16 x 16 | 7203 |" in (out / "summary.md").read_text()
 
 
 def test_every_series_gives_the_same_deflection(study):
     """Serial, 2 ranks, direct and iterative: the free-edge deflection to 1e-7
-    (the GMRES tolerance is 1e-8), and within 1e-4 of the converged 0.3005925 on 16 x 16 (docs/accuracy.md)."""
+    (the GMRES tolerance is 1e-8), and within 1e-4 of the converged 0.3005925
+    on 16 x 16 (docs/accuracy.md): the first Newton iteration is the linear solve."""
     _, doc = study
     assert doc["agreement"] < 1e-7
     fine = [r for r in doc["runs"] if r["cells"] == 16]

@@ -1,6 +1,5 @@
 """Scene validation (one clear error naming file and key, no output) and the CLI."""
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -210,16 +209,16 @@ def test_cli_solver_failure_exits_1_and_keeps_last_state(tmp_path):
 
 @pytest.mark.serial
 def test_verify_under_mpi_matches_serial(tmp_path):
-    """`mpirun -n 2 fibershell verify` passes and reproduces the serial outputs to 1e-8."""
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
-    cases = ["--case", "biaxial", "--case", "picture_frame", "--case", "pure_bending"]
+    """`mpirun -n 2 fibershell verify` passes every case and reproduces the serial outputs to 1e-8."""
+    from fenics_fibershell.bench import MPIRUN, fresh_mpi_env
     files = {}
-    for label, prefix in (("serial", []), ("mpi", ["mpirun", "--allow-run-as-root", "--oversubscribe", "-n", "2"])):
+    for label, prefix in (("serial", []), ("mpi", [*MPIRUN, "2"])):
         files[label] = tmp_path / f"{label}.json"
-        cmd = [*prefix, sys.executable, "-m", "fenics_fibershell.cli", "verify", "--json", str(files[label]), *cases]
-        run = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+        cmd = [*prefix, sys.executable, "-m", "fenics_fibershell.cli", "verify", "--json", str(files[label])]
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=fresh_mpi_env())
         assert run.returncode == 0, run.stdout + run.stderr
     serial, mpi = (json.loads(files[k].read_text())["cases"] for k in ("serial", "mpi"))
+    assert [c["case"] for c in serial] == [c["case"] for c in mpi] == [c.name for c in verify.CASES]
     for a, b in zip(serial, mpi):
         for name, values in a["series"].items():
             for x, y in zip(values, b["series"][name]):
