@@ -166,11 +166,13 @@ def speedups(rows, base="serial, MUMPS", parallel="2 ranks, MUMPS") -> list:
     return out
 
 
-def agreement(rows) -> float:
-    """Largest relative spread of the computed deflection between series on one mesh."""
+def agreement(rows, linear_solver=None) -> float:
+    """Largest relative spread of the computed deflection between series on one
+    mesh (those with ``linear_solver``, or all)."""
     spread = 0.0
     for cells in dict.fromkeys(r["cells"] for r in rows):
-        w = [r["w_free_edge"] for r in rows if r["cells"] == cells and r["status"] == "ok"]
+        w = [r["w_free_edge"] for r in rows if r["cells"] == cells and r["status"] == "ok"
+             and linear_solver in (None, r["linear_solver"])]
         if len(w) > 1:
             spread = max(spread, (max(w) - min(w)) / abs(max(w, key=abs)))
     return spread
@@ -224,7 +226,7 @@ def summary_markdown(doc) -> str:
     lines += [f"| {s['dofs']} | {s['iteration']:.2f} | {s['assembly']:.2f} | {s['solve']:.2f} | "
               f"{s['first_iteration']:.2f} |" for s in doc["speedup"]]
     lines += ["", f"Largest relative spread of the free-edge deflection between series on one mesh: "
-              f"{doc['agreement']:.1e}."]
+              f"{doc['agreement']:.1e}; between the MUMPS series: {doc['agreement_direct']:.1e}."]
     return "\n".join(lines) + "\n"
 
 
@@ -250,6 +252,7 @@ def scale(out: Path, quick=False, log=say, cells=None, series=None) -> dict:
     doc = {"date": time.strftime("%Y-%m-%d"), "machine": machine(),
            "command": "fibershell bench scale" + (" --quick" if quick else ""), "scene": SCENE,
            "runs": rows, "speedup": speedups(rows), "agreement": agreement(rows),
+           "agreement_direct": agreement(rows, "direct"),
            "wall_s": time.perf_counter() - started}
     with postprocess.atomic_directory(out, MPI.COMM_SELF) as staging:
         (staging / "scale.json").write_text(json.dumps(doc, indent=1))
