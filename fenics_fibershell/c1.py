@@ -27,8 +27,22 @@ of order ``j^2``, and the second derivatives of ``q`` to the Jacobian, the
 largest part of the edge kernels (the full two-family model compiles in 54 s
 instead of 86 s).  The Jacobian is the exact derivative of this residual.
 
-Clamped and symmetry edges use the same terms with the exterior side
-replaced by the prescribed slope (Nitsche): ``j = (grad(x) - grad(x_D)) nu``.
+Boundary edges where the slope is imposed use the same terms with the
+exterior side replaced (Nitsche), for *every* director an effect resists:
+
+* clamped: the prescribed slope, ``j = (grad(u) - grad(u_D)) nu``;
+* symmetry about the plane with unit normal ``e``: the mirror image.  The
+  theory's edge work ``int dn . M + sum_i dc_i . Mbar_i ds`` (e:Giie) pairs
+  the couples with the directors' rotations; on a symmetry plane ``x_,nu`` is
+  parallel to ``e``, so ``n`` and every self-symmetric ``c_i`` lie in the plane
+  and their rotations out of it, ``q . Pi x_,nu`` with ``Pi = I - e e``, are
+  the essential conditions, while the couples that pair with them are
+  reactions.  Restricting the interior-edge terms of the whole (mirrored)
+  shell to mirror-symmetric fields gives, per unit of the half's edge,
+  ``j = Pi x_,nu`` with the one-sided ``P`` and twice the interior penalty
+  (the mirror jump is ``2 Pi x_,nu`` and the half owns half the edge).  So a
+  symmetric half reproduces the whole on a mirror-symmetric mesh
+  (``tests/test_symmetry.py``); ``docs/benchmarks.md`` has the derivation.
 """
 from __future__ import annotations
 
@@ -70,26 +84,32 @@ def interior_edges(effect, kin, u, v, alpha, consistent: bool, dS, h):
     return form + alpha / avg(h) * penalty * dS
 
 
-def nitsche_edge(effect, kin, u, v, slope_target, alpha, consistent: bool, ds, h, out_of_plane_only: bool):
-    """Residual of ``effect`` on a boundary edge where ``x_,nu`` is prescribed.
-
-    ``slope_target`` is the prescribed displacement expression ``u_D`` whose
-    normal derivative the solution must match (clamped edge), or ``u`` itself
-    (with ``out_of_plane_only``) for a symmetry edge, where only ``n . j``
-    (``j`` measured against the unrotated slope) is constrained.
-    """
+def clamped_edge(effect, kin, u, v, u_D, alpha, consistent: bool, ds, h):
+    """Residual of ``effect`` on a clamped edge: ``x_,nu`` equals the slope of
+    the prescribed displacement ``u_D`` (a UFL 3-vector; a constant one means
+    the reference slope)."""
     nu = ufl.FacetNormal(u.ufl_domain())
+    target_slope = grad(u_D) if u_D.ufl_domain() is not None else ufl.zero((3, 2))
+    return _slope_edge(effect, kin, (grad(u) - target_slope) * nu, grad(v) * nu, nu, alpha,
+                       consistent, ds, h)
+
+
+def symmetry_edge(effect, kin, v, plane_normal, alpha, consistent: bool, ds, h):
+    """Residual of ``effect`` on an edge in the symmetry plane with unit normal
+    ``plane_normal`` (a 3-vector): the slope across the edge stays along the
+    normal, ``Pi x_,nu = 0`` with ``Pi = I - e e``, in the directions the effect
+    resists (mirror derivation in the module docstring)."""
+    nu = ufl.FacetNormal(v.ufl_domain())
+    Pi = ufl.Identity(3) - ufl.outer(plane_normal, plane_normal)
+    return _slope_edge(effect, kin, Pi * grad(kin.current.x) * nu, Pi * grad(v) * nu, nu, 2 * alpha,
+                       consistent, ds, h)
+
+
+def _slope_edge(effect, kin, j, dj, nu, alpha, consistent, ds, h):
     sqrtA = kin.reference.area_ratio
-    target_slope = grad(slope_target) if slope_target.ufl_domain() is not None else ufl.zero((3, 2))
-    j = (grad(u) - target_slope) * nu
-    dj = grad(v) * nu
     form = 0
     if consistent:
         form += _consistency(sqrtA * double_force(effect, kin), dj, nu) * ds
-    penalty = 0
-    for term in effect.penalties:
-        if out_of_plane_only and term.director is not kin.current.n:
-            continue
-        q = term.director
-        penalty += sqrtA * term.stiffness(nu) * dot(q, j) * dot(q, dj)
+    penalty = sum(sqrtA * term.stiffness(nu) * dot(term.director, j) * dot(term.director, dj)
+                  for term in effect.penalties)
     return form + alpha / h * penalty * ds

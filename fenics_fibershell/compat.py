@@ -71,6 +71,12 @@ def shell_space(mesh, degree: int, multipliers: int = 0):
     return dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement(elements))
 
 
+def num_subspace_dofs(W, k: int) -> int:
+    """Global number of dofs of sub-space ``k`` of a mixed space."""
+    collapsed, _ = W.sub(k).collapse()
+    return collapsed.dofmap.index_map.size_global * collapsed.dofmap.index_map_bs
+
+
 def scalar_space(mesh, degree: int, family: str = "Lagrange"):
     """Scalar space of ``family`` and ``degree`` on ``mesh``."""
     return dolfinx.fem.FunctionSpace(mesh, (family, degree))
@@ -94,6 +100,16 @@ def cell_size(mesh):
     h = function(scalar_space(mesh, 0, "DG"), "cell_size")
     h.x.array[:] = np.linalg.norm(edges, axis=2).max(axis=1)
     return h
+
+
+def sample_points(mesh) -> np.ndarray:
+    """Parameter coordinates ``(n, 2)`` of this rank's geometry nodes and cell
+    midpoints: where scene expressions are checked before anything is built."""
+    x = mesh.geometry.x[:, :2]
+    dofmap = mesh.geometry.dofmap
+    cells = range(mesh.topology.index_map(mesh.topology.dim).size_local)
+    midpoints = np.array([x[dofmap.links(c)[:3]].mean(axis=0) for c in cells]).reshape(-1, 2)
+    return np.vstack([x, midpoints])
 
 
 def num_local_cells(mesh) -> int:
@@ -336,6 +352,23 @@ def assemble_vector_into(b, forms):
     for form in forms:
         dolfinx.fem.petsc.assemble_vector(b, form)
     b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+
+
+def assemble_predictor_rhs(b, residual_forms, jacobian_forms, bcs, x0):
+    """Right-hand side of the tangent predictor at the converged state ``x0``:
+    ``b = -F(x0) - K (g - x0)`` off the constrained dofs (the lifting of the new
+    boundary values ``g``) and ``b = g - x0`` on them, so that ``K dx = b`` with
+    the constrained rows and columns of ``K`` replaced by identity."""
+    with b.localForm() as local:
+        local.set(0.0)
+    for form in residual_forms:
+        dolfinx.fem.petsc.assemble_vector(b, form)
+    with b.localForm() as local:      # ghosts too: Vec.scale touches the owned entries only
+        local.scale(-1.0)
+    for form in jacobian_forms:
+        dolfinx.fem.petsc.apply_lifting(b, [form], bcs=[bcs], x0=[x0])
+    b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+    dolfinx.fem.petsc.set_bc(b, bcs, x0)
 
 
 def set_bc_residual(b, bcs, x):

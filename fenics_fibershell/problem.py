@@ -18,7 +18,7 @@ import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import c1, compat
+from . import c1, compat, stability
 from .kinematics import Kinematics
 
 SNES_OPTIONS = {
@@ -118,7 +118,7 @@ class ShellProblem:
         self.ds = ufl.Measure("ds", domain=mesh, subdomain_data=facet_tags, metadata=q)
         self.kin: Kinematics | None = None
         self.effects, self.external = [], []
-        self.slope_edges = []          # (edge, u_D or None, out_of_plane_only)
+        self.slope_edges = []          # (edge, u_D, None) clamped or (edge, None, e) symmetric about e
         self.bcs, self._bc_updates = [], []
         self.reaction_dofs = {}        # (edge, component) -> local dofs
         self.moment_edges = {}         # edge -> compiled support (Nitsche) residual, see reaction_moment
@@ -170,12 +170,21 @@ class ShellProblem:
         normal slope of ``u_D`` imposed weakly (Nitsche) for every second-order effect."""
         for k in range(3):
             self.prescribe(edge, k, u_D[k])
-        self.slope_edges.append((self.edge(edge), u_D, False))
+        self.slope_edges.append((self.edge(edge), u_D, None))
 
     def symmetry(self, edge: str, component: int):
-        """Symmetry edge: ``u_component = 0`` and no out-of-plane slope across it."""
+        """Edge in the symmetry plane normal to ``e_component``: ``u_component = 0``,
+        and the slope across the edge stays along ``e_component`` for every
+        director an effect resists (``n`` and the fibres' ``c_i``; :func:`c1.symmetry_edge`)."""
         self.prescribe(edge, component, ufl.as_ufl(0.0))
-        self.slope_edges.append((self.edge(edge), ufl.as_vector((0.0, 0.0, 0.0)), True))
+        self.slope_edges.append((self.edge(edge), None, ufl.unit_vector(component, 3)))
+
+    def _slope_edge_residual(self, effect, edge, u_D, plane_normal):
+        if plane_normal is None:
+            return c1.clamped_edge(effect, self.kin, self.u, self.v, u_D, self.alpha, self.consistent,
+                                   self.ds(edge.tag), self.h)
+        return c1.symmetry_edge(effect, self.kin, self.v, plane_normal, self.alpha, self.consistent,
+                                self.ds(edge.tag), self.h)
 
     def update_boundary_values(self):
         for g, expr in self._bc_updates:
@@ -215,9 +224,8 @@ class ShellProblem:
         if effect.second_order:
             form += c1.interior_edges(effect, kin, self.u, self.v, self.alpha, self.consistent,
                                       self.dS, self.h)
-            for edge, u_D, out_of_plane_only in self.slope_edges:
-                form += c1.nitsche_edge(effect, kin, self.u, self.v, u_D, self.alpha,
-                                        self.consistent, self.ds(edge.tag), self.h, out_of_plane_only)
+            for slope_edge in self.slope_edges:
+                form += self._slope_edge_residual(effect, *slope_edge)
         return form
 
     def compile(self, jit_params=None):
@@ -257,6 +265,16 @@ class ShellProblem:
         """Global number of unknowns (displacement and multipliers)."""
         index_map = self.W.dofmap.index_map
         return index_map.size_global * self.W.dofmap.index_map_bs
+
+    @property
+    def num_multiplier_dofs(self) -> int:
+        """Global number of Lagrange-multiplier unknowns."""
+        return sum(compat.num_subspace_dofs(self.W, k + 1) for k in range(len(self.q)))
+
+    def stability(self):
+        """Inertia of the tangent at the current state (:mod:`stability`)."""
+        compat.assemble_matrix_into(self.A, self.jacobian_forms, self.bcs)
+        return stability.tangent_inertia(self.A, self.num_multiplier_dofs, self.mesh.comm)
 
     def displacement(self):
         """The displacement as a Function of its own space (for output)."""
@@ -299,9 +317,8 @@ class ShellProblem:
         """``(edge, Nitsche residual or None)``: the weak slope constraint of each tracked edge."""
         out = []
         for edge in self.moment_edges:
-            support = [c1.nitsche_edge(e, self.kin, self.u, self.v, u_D, self.alpha,
-                                       self.consistent, self.ds(slope_edge.tag), self.h, out_of_plane_only)
-                       for slope_edge, u_D, out_of_plane_only in self.slope_edges if slope_edge.name == edge
+            support = [self._slope_edge_residual(e, *slope_edge)
+                       for slope_edge in self.slope_edges if slope_edge[0].name == edge
                        for e in self.effects if e.second_order]
             out.append((edge, compat.expand(sum(support)) if support else None))
         return out
@@ -362,15 +379,24 @@ class LoadStepper:
     increment, at most ``max_cuts`` times in a row and never below
     ``1/steps / 2^max_cuts``, and the increment doubles
     again (up to ``1/steps``) after a step that took at most ``easy_iterations``.
-    Each step starts from the secant extrapolation of the last two states.
+    Each step starts from the tangent predictor (the linearised response to
+    the load and boundary-value increment, solved at the last converged state)
+    or from the secant extrapolation of the last two states, whichever has the
+    smaller residual.  Setting only the new boundary values and starting from
+    the last state would strain the first cell layer by the whole increment; on
+    fine meshes that start can fold the sheet over (a spurious but stable
+    equilibrium, since ``J`` is orientation-blind).  ``linear=True`` solves the
+    geometrically linear problem: the tangent predictor from the reference
+    state to ``t = 1`` is the answer (one linear solve, no Newton).
     ``linear_solver`` names one of :data:`LINEAR_SOLVERS`; ``options`` are PETSc
     options over :data:`SNES_OPTIONS` and it, passed through under the prefix
     ``fibershell_<id>_``.
     """
 
     def __init__(self, problem: ShellProblem, steps=1, max_cuts=6, options=None, log=print,
-                 easy_iterations=5, linear_solver="direct"):
+                 easy_iterations=5, linear_solver="direct", linear=False):
         self.problem, self.steps, self.max_cuts, self.log = problem, steps, max_cuts, log
+        self.linear = linear
         self.easy_iterations = easy_iterations
         self.min_step = 1.0 / steps / 2 ** max_cuts
         comm = problem.mesh.comm
@@ -378,6 +404,7 @@ class LoadStepper:
         prefix = f"fibershell_{id(self)}_"
         self.snes.setOptionsPrefix(prefix)
         opts = PETSc.Options()
+        self._options = [prefix + key for key in {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})}]
         for key, value in {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})}.items():
             opts[prefix + key] = value
         self.snes.setFromOptions()
@@ -386,6 +413,17 @@ class LoadStepper:
         self.snes.setJacobian(problem._J, problem.A)
         self.x = compat.petsc_vector(problem.state).copy()
         self.history = []   # one dict per converged step
+
+    def close(self):
+        """Remove this stepper's PETSc options and destroy its SNES.  The options
+        table is global and holds 512 entries: left behind, the options of
+        finished runs fill it, and a later stepper whose ``id`` Python reuses
+        would inherit them."""
+        opts = PETSc.Options()
+        for key in self._options:
+            opts.delValue(key)
+        self._options = []
+        self.snes.destroy()
 
     def _residual_norm(self, t, state) -> float:
         """|F| at load ``t`` and ``state`` (boundary values imposed)."""
@@ -398,6 +436,28 @@ class LoadStepper:
         norm = p.b.norm()
         trial.destroy()
         return norm
+
+    def _tangent_guess(self, t_saved, t, saved, guess):
+        """``guess = saved + dx`` with ``K dx = -F(saved; t) - K (g(t) - saved)`` and the
+        tangent ``K`` at the converged state ``saved`` and its load ``t_saved``."""
+        p = self.problem
+        p.t.value = t_saved
+        # a copied PETSc vector holds its owned entries only: the lifting reads ghosts too
+        saved.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        compat.assign_vector(p.state, saved)
+        start = time.perf_counter()
+        compat.assemble_matrix_into(p.A, p.jacobian_forms, p.bcs)
+        p.t.value = t
+        p.update_boundary_values()
+        compat.assemble_predictor_rhs(p.b, p.residual_forms, p.jacobian_forms, p.bcs, saved)
+        p.timings.assembly += time.perf_counter() - start
+        start = time.perf_counter()
+        ksp = self.snes.getKSP()
+        ksp.setOperators(p.A)
+        ksp.solve(p.b, guess)
+        p.timings.solve += time.perf_counter() - start
+        guess.axpy(1.0, saved)
+        guess.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
 
     def _solve_at(self, t, guess) -> tuple[bool, int, int]:
         """Newton at load ``t`` from ``guess``: (converged, Newton iterations, Krylov iterations)."""
@@ -428,14 +488,26 @@ class LoadStepper:
         guess = saved.duplicate()
         while t < 1.0 - 1e-12:
             target = min(1.0, t + dt)
-            # Secant predictor: extrapolate the last two converged states to `target`,
-            # unless the last converged state is already closer to equilibrium there
-            # (large rotations: a straight extrapolation of u leaves the circle).
-            saved.copy(guess)
+            # Predictors: the tangent one, and the secant extrapolation of the last two
+            # converged states, or the last state itself (large rotations: a straight
+            # extrapolation of u leaves the circle); the one closest to equilibrium wins.
+            self._tangent_guess(t, target, saved, guess)
+            if self.linear:
+                compat.assign_vector(p.state, guess)
+                self.history.append({"t": 1.0, "newton_iterations": 1, "linear_iterations":
+                                     self.snes.getKSP().getIterationNumber()})
+                self.log("  geometrically linear: one linear solve from the reference state")
+                if on_step is not None:
+                    on_step(1.0)
+                break
             if previous is not None:
-                guess.axpy((target - t) / (t - t_previous), saved - previous)
-                if self._residual_norm(target, guess) > self._residual_norm(target, saved):
-                    saved.copy(guess)
+                secant = saved.copy()
+                secant.axpy((target - t) / (t - t_previous), saved - previous)
+                candidates = [guess.copy(), saved.copy(), secant]
+                norms = [self._residual_norm(target, c) for c in candidates]
+                candidates[int(np.argmin(norms))].copy(guess)
+                for c in candidates:
+                    c.destroy()
             ok, its, linear_its = self._solve_at(target, guess)
             if not ok:
                 compat.assign_vector(p.state, saved)   # the SNES callbacks wrote their iterates into it

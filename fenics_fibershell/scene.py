@@ -154,6 +154,20 @@ class Expressions:
                  "exp": math.exp, "ln": math.log, "atan2": math.atan2, "abs": abs, **self.parameters}
         return float(eval(compile(ast.parse(value, mode="eval"), "<scene>", "eval"), {"__builtins__": {}}, names))
 
+    def at_points(self, value, points):
+        """Values of a number or expression of ``x, y, r, phi`` at parameter
+        ``points`` (shape (n, 2)), as a float array (numpy semantics)."""
+        import numpy as np
+        x, y = points[:, 0], points[:, 1]
+        if not isinstance(value, str):
+            return np.full(len(points), float(value))
+        names = {"x": x, "y": y, "r": np.hypot(x, y), "phi": np.arctan2(y, x), "pi": math.pi,
+                 "sqrt": np.sqrt, "sin": np.sin, "cos": np.cos, "tan": np.tan, "exp": np.exp,
+                 "ln": np.log, "atan2": np.arctan2, "abs": np.abs, **self.parameters}
+        with np.errstate(all="ignore"):
+            values = eval(compile(ast.parse(value, mode="eval"), "<scene>", "eval"), {"__builtins__": {}}, names)
+        return np.broadcast_to(np.asarray(values, float), (len(points),))
+
     def ufl(self, value, xi, t):
         """UFL expression of ``value`` on the parameter coordinates ``xi`` and load ``t``."""
         import ufl
@@ -396,6 +410,7 @@ def load(path) -> Scene:
     if s.get("linear", bool, default=False) and s.out["steps"] != 1:
         raise SceneError(path, "solver.linear", "the geometrically linear problem is solved once: set steps = 1")
     s.get("linear_solver", str, default="direct", choices=tuple(LINEAR_SOLVERS))
+    s.get("stability_check", bool, default=True)
     s.get("options", dict, default={})
     s.finish()
 

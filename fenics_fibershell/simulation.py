@@ -11,6 +11,7 @@ import resource
 import time
 from pathlib import Path
 
+import numpy as np
 import ufl
 from mpi4py import MPI
 
@@ -99,6 +100,7 @@ class Simulation:
                                         multipliers=len(self.multiplier))
         p.timings.mesh = mesh_time
         self.family = {f["name"]: k for k, f in enumerate(scene["fibres"])}
+        self._check_directions()
         self.kin = p.kinematics([self._direction(f) for f in scene["fibres"]])
         self.skipped = []
         for k, entry in enumerate(scene["energy"]):
@@ -120,6 +122,24 @@ class Simulation:
         if isinstance(v, (int, float)):
             return compat.constant(self.mesh, float(v))
         return self.expr.ufl(v, self.problem.xi, self.problem.t)
+
+    def _check_directions(self):
+        """A fibre direction given by expressions must not vanish (nor be NaN)
+        anywhere on the mesh: ``L = D / |D|`` would divide by zero."""
+        points = compat.sample_points(self.mesh)
+        for k, f in enumerate(self.scene["fibres"]):
+            if "direction" not in f:
+                continue
+            D = np.array([self.expr.at_points(c, points) for c in f["direction"]])
+            length = np.where(np.isfinite(D).all(axis=0), np.hypot(*D), 0.0)
+            worst = int(np.argmin(length)) if len(length) else None
+            local = (length[worst], *points[worst]) if worst is not None else (np.inf, 0.0, 0.0)
+            bad = min(self.comm.allgather(local))
+            if not bad[0] > 1e-12 * self.comm.allreduce(float(np.max(length, initial=0.0)), op=MPI.MAX):
+                raise SceneError(self.scene.path, f"fibres[{k}].direction",
+                                 f"{f['direction']} vanishes (or is not a number) at (x, y) = "
+                                 f"({bad[1]:.6g}, {bad[2]:.6g}) on the mesh: a fibre direction must be "
+                                 "non-zero everywhere")
 
     def _direction(self, f):
         if "direction" in f:
@@ -251,10 +271,8 @@ class Simulation:
         self.series = {"t": [0.0]}
         for name, v in self.evaluate_outputs().items():
             self.series[name] = [v]
-        # geometrically linear: a single linear solve from the reference state
-        options = {"snes_type": "ksponly", **s["options"]} if s["linear"] else s["options"]
-        stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=options, log=self.log,
-                              linear_solver=s["linear_solver"])
+        stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=s["options"], log=self.log,
+                              linear_solver=s["linear_solver"], linear=s["linear"])
 
         def record(t):
             self.series["t"].append(t)
@@ -263,22 +281,35 @@ class Simulation:
             if on_step is not None:
                 on_step(t)
 
-        status, message = "ok", ""
+        status, message, warnings, inertia = "ok", "", [], None
         try:
             stepper.run(on_step=record)
         except StepFailed as e:
             status, message = "failed", str(e)
             self.log(f"  FAILED: {e}")
+        finally:
+            history = stepper.history
+            stepper.close()
+        if status == "ok" and s["stability_check"]:
+            inertia = p.stability()
+            self.log(f"  stability: {inertia.verdict} ({inertia.negative} negative, {inertia.zero} zero "
+                     f"eigenvalue(s) of the tangent; {inertia.expected_negative} negative expected from "
+                     f"the constraints; {inertia.seconds:.1f} s)")
+            if inertia.warning():
+                warnings.append(inertia.warning())
+                self.log(f"  WARNING: {inertia.warning()}")
         t = p.timings
         return {
-            "status": status, "message": message, "scene": self.scene.data, "scene_file": str(self.scene.path),
+            "status": status, "message": message, "warnings": warnings,
+            "stability": inertia.as_dict() if inertia else None,
+            "scene": self.scene.data, "scene_file": str(self.scene.path),
             "dofs": p.num_dofs, "ranks": self.comm.size,
             "effects": [e.name for e in p.effects], "effects_not_built": self.skipped,
             "outputs": {k: v[-1] for k, v in self.series.items() if k != "t"},
-            "series": self.series, "steps": stepper.history,
-            "newton_iterations": [h["newton_iterations"] for h in stepper.history],
+            "series": self.series, "steps": history,
+            "newton_iterations": [h["newton_iterations"] for h in history],
             "linear_solver": s["linear_solver"],
-            "linear_iterations": [h["linear_iterations"] for h in stepper.history],
+            "linear_iterations": [h["linear_iterations"] for h in history],
             "timings_s": {"mesh": t.mesh, "jit": t.jit, "jit_cold": t.jit_cold, "jit_warm": t.jit_warm,
                           "jit_fill": t.jit_fill, "jit_load": t.jit_load,
                           "jit_per_form": t.jit_per_form, "jit_compiled_forms": t.jit_compiled,

@@ -7,6 +7,7 @@ when the largest relative error over the path is within its tolerance.
 """
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -108,6 +109,67 @@ def annulus_reference(scene, t):
     return {"cut_force_y": -R_nu, "stretch": lam}
 
 
+def radial_annulus_reference(scene, t):
+    """Annulus expansion with the *nominal* ``K_g`` (ERRATA item 5), solved as the
+    axisymmetric problem it reduces to; ``mean_stretch`` is the area average of
+    the hoop stretch and ``u_mid`` the radial displacement at ``R_mid``.
+
+    With circles ``R -> r(R)``, ``lam_r = r'``, ``lam_t = r/R``, ``J = lam_r lam_t``,
+    the fibres' ``kappa_g = 1/r`` and ``K_g = kappa_g lam_t^2 - 1/R = (lam_t - 1)/R``,
+    so the stored energy per reference area is
+    ``w = K(R)/2 (J - 1)^2 + mu/2 (lam_r^2 + lam_t^2 - 2 - 2 ln J) + eps_L/8 (lam_t^2 - 1)^2
+    + beta/2 ((lam_t - 1)/R)^2``.  Its Euler-Lagrange equation
+    ``(R dw/dlam_r)' = dw/dlam_t`` with ``r = lam R`` on both rims is derived
+    symbolically here and solved as a boundary-value problem (scipy ``solve_bvp``,
+    tolerance 1e-11).  Nothing of the finite element code is used.  ``K_g`` has
+    no derivative of ``r``: the in-plane bending acts like a hoop spring with
+    stiffness ``beta/R^2``, and its double force ``P : nu nu`` vanishes on the
+    rims (``l . nu = 0``) but not on the radial cuts, which are symmetry edges.
+    """
+    return _radial_annulus_solution(*_radial_parameters(scene), 1 + (scene["parameters"]["lam"] - 1) * t)
+
+
+def _radial_parameters(scene):
+    p = scene["parameters"]
+    bending = _energy(scene, "fibre_bending")
+    if bending["measure"] != "nominal" or bending["mode"] != "geodesic":
+        raise ValueError("the radial reference is for the nominal geodesic measure")
+    return (p["R_i"], p["R_o"], p["K0"], _energy(scene, "matrix")["mu"],
+            _energy(scene, "fibre_stretch")["eps_L"], bending["beta"])
+
+
+@functools.lru_cache(maxsize=None)
+def _radial_annulus_solution(R_i, R_o, K0, mu, eps_L, beta, lam):
+    import numpy as np
+    import sympy as sp
+    from scipy.integrate import solve_bvp
+    R, r, dr, ddr = sp.symbols("R r dr ddr", positive=True)
+    lr, lt = sp.symbols("lam_r lam_t", positive=True)
+    J = lr * lt
+    w = ((K0 + eps_L / 2 * sp.log(R)) / 2 * (J - 1) ** 2 + mu / 2 * (lr ** 2 + lt ** 2 - 2 - 2 * sp.log(J))
+         + eps_L / 8 * (lt ** 2 - 1) ** 2 + beta / 2 * ((lt - 1) / R) ** 2)
+    on_path = {lr: dr, lt: r / R}
+    s_r = R * sp.diff(w, lr).subs(on_path)                     # R dw/dlam_r along r(R)
+    total = sp.diff(s_r, R) + sp.diff(s_r, r) * dr + sp.diff(s_r, dr) * ddr
+    ddr_of = sp.solve(sp.Eq(total, sp.diff(w, lt).subs(on_path)), ddr)[0]
+    acceleration = sp.lambdify((R, r, dr), ddr_of, "numpy")
+    mesh = np.linspace(R_i, R_o, 201)
+    guess = np.vstack([lam * mesh, lam * np.ones_like(mesh)])
+    sol = solve_bvp(lambda x, y: np.vstack([y[1], acceleration(x, y[0], y[1])]),
+                    lambda ya, yb: np.array([ya[0] - lam * R_i, yb[0] - lam * R_o]),
+                    mesh, guess, tol=1e-11, max_nodes=100000)
+    if not sol.success:
+        raise RuntimeError(f"radial annulus reference: {sol.message}")
+    nodes, weights = np.polynomial.legendre.leggauss(40)
+    edges = np.linspace(R_i, R_o, 41)
+    mean = 0.0
+    for a, b in zip(edges[:-1], edges[1:]):
+        x = 0.5 * (b - a) * nodes + 0.5 * (a + b)
+        mean += np.sum(0.5 * (b - a) * weights * sol.sol(x)[0])          # int (r/R) R dR
+    R_mid = 0.5 * (R_i + R_o)
+    return {"mean_stretch": float(mean / (0.5 * (R_o ** 2 - R_i ** 2))), "u_mid": float(sol.sol(R_mid)[0] - R_mid)}
+
+
 def pure_bending_reference(scene, t):
     """lam_l, lam_s = 1 and H = M/(2 beta lam_l^3) (ERRATA item 3)."""
     p = scene["parameters"]
@@ -119,6 +181,19 @@ def pure_bending_reference(scene, t):
     u1 = (math.sin(theta) / kappa - S) if kappa else 0.0
     u3 = ((1 - math.cos(theta)) / kappa) if kappa else 0.0
     return {"lam_l": lam_l, "lam_s": 1.0, "H": kappa / 2, "tip_u1": u1, "tip_u3": u3}
+
+
+def anticlastic_reference(scene, t):
+    """Uniform end moment on a free-edged plate strip: ``kappa_x = 12 M/(E t^3)``,
+    ``kappa_y = -nu kappa_x``, ``w = (kappa_x x^2 + kappa_y y^2)/2`` (plate theory;
+    see ``anticlastic.toml``)."""
+    p, k = scene["parameters"], _energy(scene, "koiter")
+    kx = 12 * p["M"] / (k["E"] * k["thickness"] ** 3)
+    if not (math.isclose(p["kx"], kx) and p["nu"] == k["nu"]):
+        raise ValueError(f"anticlastic scene: parameters kx = {p['kx']}, nu = {p['nu']} must be "
+                         f"12 M/(E t^3) = {kx} and the energy's nu = {k['nu']}")
+    kx *= t
+    return {"tip_w": kx * p["L"] ** 2 / 2, "corner_w": (kx * p["L"] ** 2 - k["nu"] * kx * (p["W"] / 2) ** 2) / 2}
 
 
 def scordelis_lo_reference(scene, t):
@@ -176,6 +251,14 @@ CASES = [
     # (whose y-component vanishes only at phi = 0): an O(h^4) term, measured
     # 1.0e-5 at h = 0.4 and 6.4e-7 at h = 0.2.  See docs/benchmarks.md.
     Case("annulus", "annulus.toml", annulus_reference, 2e-6, "graded K(R), Cartesian parametrisation, k_g"),
+    # The same physical problem in two parametrisations, with in-plane bending
+    # work on the symmetry cuts, against the axisymmetric reference.  P3,
+    # measured: 3.4e-8 (mean stretch, h = 0.2) and 9.5e-7 (u_mid, 8 x 8); the
+    # orders are asserted in tests/test_symmetry.py.
+    Case("annulus_nominal", "annulus_nominal.toml", radial_annulus_reference, 1e-7,
+         "nominal K_g, Cartesian: kappa_g^L only, symmetry cuts with a couple"),
+    Case("annulus_nominal_polar", "annulus_nominal_polar.toml", radial_annulus_reference, 2e-6,
+         "the same problem over the polar rectangle (e:kg2 part only)"),
     Case("pure_bending", "pure_bending.toml", pure_bending_reference, 2e-5,
          "P3 discretisation error; rates in tests/test_benchmarks.py"),
     # 8 x 8 P3 quarter: measured 1.9e-4 below 0.3006, which has four digits
@@ -183,6 +266,8 @@ CASES = [
     # (docs/accuracy.md), so 5e-4 is what the reference can tell.
     Case("scordelis_lo", "scordelis_lo.toml", scordelis_lo_reference, 5e-4,
          "Koiter shell on the cylinder map, quarter with symmetry edges"),
+    Case("anticlastic", "anticlastic.toml", anticlastic_reference, 1e-8,
+         "Koiter plate, nu = 0.3: kappa_y = -nu kappa_x on free edges (P2 holds it exactly)"),
     # 16 x 1 P3, a full circle in 8 steps: the tip within 3.7e-4 L of the exact
     # Koiter solution (the mesh error; membrane locking makes it converge slowly).
     Case("cantilever_roll", "cantilever_roll.toml", cantilever_roll_reference, 1e-3,
@@ -212,7 +297,7 @@ def check_case(case: Case, comm=MPI.COMM_WORLD, log=lambda m: None):
             "quantity": worst_row[0], "t": worst_row[1], "computed": worst_row[2], "reference": worst_row[3],
             "rel_error": worst, "rtol": case.rtol, "dofs": result["dofs"], "ranks": comm.size,
             "newton_iterations": result["newton_iterations"], "time_s": time.perf_counter() - start,
-            "passed": result["status"] == "ok" and worst <= case.rtol, "series": series}
+            "passed": bool(result["status"] == "ok" and worst <= case.rtol), "series": series}
 
 
 def run_all(json_path=None, only=None, comm=MPI.COMM_WORLD) -> bool:

@@ -1,5 +1,5 @@
 """The verify benchmarks as regression tests, the pure-bending convergence order,
-and the nominal K_g measure breaking the homogeneous annulus state."""
+and further regression cases (clamped plate, dead traction, in-plane strip)."""
 import math
 
 import pytest
@@ -34,19 +34,6 @@ def test_pure_bending_converges_at_second_order_with_p2(tmp_path):
         errors.append(abs(H - exact) / exact)
     order = math.log(errors[0] / errors[1], 2)
     assert 1.6 <= order <= 2.4, f"errors {errors}, order {order:.2f}"
-
-
-def test_nominal_geodesic_measure_breaks_the_homogeneous_annulus(tmp_path):
-    """With K_g = kappa_g lam^2 - kappa_g^0 the fibres 'feel' bending under pure
-    dilatation (ERRATA item 5): the cut force leaves the homogeneous value."""
-    path = scene_variant(tmp_path, "annulus.toml", **{r'^measure = "stretch_excluded"$': 'measure = "nominal"',
-                                                       r"^beta = 0.2$": "beta = 2.0"})
-    scene = load(path)
-    result = Simulation(scene, comm).run()
-    computed = result["series"]["cut_force_y"][-1]
-    homogeneous = verify.annulus_reference(scene, 1.0)["cut_force_y"]
-    assert result["status"] == "ok"
-    assert abs(computed - homogeneous) / abs(homogeneous) > 1e-3
 
 
 def centre_deflection(sim):

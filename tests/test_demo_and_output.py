@@ -27,6 +27,9 @@ DEMOS = {
 # what may differ between a serial and a parallel run
 RUN_DEPENDENT = {"timings_s", "jit_s", "wall_time_s", "peak_memory_mib", "ranks", "versions", "scene_file",
                  "linear_iterations"}
+# Newton iteration counts: a step whose residual ends at the stopping tolerance
+# may take one iteration more on one rank count than on the other (round-off)
+ITERATION_COUNTS = {"newton_iterations"}
 
 
 def run_demo(demo, out, ranks=1):
@@ -44,7 +47,11 @@ def assert_same_numbers(a, b, where="result", rel=1e-7, floor=1e-9):
     if isinstance(a, dict):
         assert sorted(a) == sorted(b), f"{where}: keys {sorted(a)} != {sorted(b)}"
         for key in a:
-            if key not in RUN_DEPENDENT:
+            if key in ITERATION_COUNTS:
+                counts = (a[key], b[key]) if isinstance(a[key], list) else ([a[key]], [b[key]])
+                assert len(counts[0]) == len(counts[1]) and all(
+                    abs(x - y) <= 1 for x, y in zip(*counts)), f"{where}.{key}: {a[key]} != {b[key]}"
+            elif key not in RUN_DEPENDENT:
                 assert_same_numbers(a[key], b[key], f"{where}.{key}", rel, floor)
     elif isinstance(a, list):
         assert len(a) == len(b), f"{where}: lengths {len(a)} != {len(b)}"

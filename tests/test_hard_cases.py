@@ -63,7 +63,7 @@ def test_cantilever_rolls_into_a_full_circle_in_eight_steps():
     """Sze, Liu & Lo's end-moment cantilever (Koiter, P3, 16 x 1 cells): 45 degrees
     of rotation per step; the tip follows the exact Koiter solution to 5e-4 L at
     every step (measured 3.7e-4 L, at t = 1) and the clamp holds the applied couple
-    M_max t b (measured 5e-6).  Newton takes 12-13 iterations per step."""
+    M_max t b to 1e-4 (measured 5e-6)."""
     scene = load(verify.BENCHMARKS / "cantilever_roll.toml")
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok" and len(result["steps"]) == 8
@@ -76,7 +76,7 @@ def test_cantilever_rolls_into_a_full_circle_in_eight_steps():
 
 def test_one_step_too_large_is_recovered_by_step_cutting(tmp_path):
     """The full circle asked for in one step: Newton diverges, the step is halved
-    twice and the run ends at the same state (measured: 4 steps of 21 iterations)."""
+    and the run ends at the same state, within 5e-3 of the exact Koiter tip."""
     scene = variant(tmp_path, "cantilever_roll.toml", **{r"^steps = 8$": "steps = 1"})
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok" and len(result["steps"]) > 1
@@ -89,8 +89,8 @@ def test_step_cutting_stays_bounded_when_tiny_steps_converge(tmp_path):
     """The strip under 60 times the demo's large couple: Newton fails near t = 0.39.
     Tiny steps there "converge" in 0 iterations (|F| already below atol), which
     once reset the cut counter so that the step shrank to 1e-17 and the stepper
-    divided by zero; the smallest step is now 1/steps / 2^max_cuts, and the run
-    fails cleanly (measured: 13 s, last converged t = 0.3906)."""
+    divided by zero; the smallest step is now 1/steps / 2^max_cuts, so the run
+    must fail cleanly, past t = 0.3 (last converged t = 0.3906)."""
     scene = load(scene_variant(tmp_path, "../inplane_bending_strip.toml", **{r"^M = 1e-5 .*$": "M = 0.05"}))
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "failed" and "step cuts" in result["message"]

@@ -82,6 +82,24 @@ def test_cli_exits_2_with_one_message_and_no_output(tmp_path, capsys, label, tex
     assert not out.exists()
 
 
+# Directions that pass the file check but vanish on the mesh: on the line x = 1
+# of the 2 x 1 rectangle, at its single point (1, 0.5), everywhere (UFL
+# simplifies "0*x" to a zero, which used to raise "Division by zero" deep
+# inside the form build).
+@pytest.mark.parametrize("direction,where", [('["x - 1", "0"]', "(x, y) = (1, "),
+                                              ('["x - 1", "y - 0.5"]', "(x, y) = (1, 0.5)"),
+                                              ('["0*x", "0"]', "(x, y) = (")])
+def test_fibre_direction_vanishing_on_the_mesh_is_a_scene_error(tmp_path, capsys, direction, where):
+    path = write(tmp_path, BIAXIAL.replace('direction = ["L", "H"]', f"direction = {direction}"))
+    out = shared_dir(tmp_path) / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    if comm.rank == 0:
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "fibres[0].direction" in err[0] and "vanishes" in err[0], err
+        assert where in err[0] and str(path) in err[0], err
+    assert not out.exists()
+
+
 MSH_SCENE = BIAXIAL.replace('mesh = "rectangle"\ncorners = [[0.0, 0.0], [2.0, 1.0]]\ncells = [4, 2]',
                             'mesh = "msh:sheet.msh"\nedges = ["left", "right", "bottom", "top"]')
 
@@ -196,9 +214,12 @@ def test_cli_run_writes_result_fields_and_plot(tmp_path):
 
 
 def test_cli_solver_failure_exits_1_and_keeps_last_state(tmp_path):
-    """Newton limited to one iteration cannot reach the tolerance: the step cuts
-    run out, the run says so, writes the result of the last converged state, exits 1."""
-    text = BIAXIAL.replace("steps = 4", "steps = 1\nmax_cuts = 2\noptions = { snes_max_it = 1 }")
+    """Newton limited to one iteration with every stopping tolerance at 0 cannot
+    converge (the tangent predictor alone solves this homogeneous state almost
+    exactly): the step cuts run out, the run says so, writes the result of the
+    last converged state, exits 1."""
+    text = BIAXIAL.replace("steps = 4", "steps = 1\nmax_cuts = 2\noptions = { snes_max_it = 1, snes_atol = 0.0, "
+                                        "snes_rtol = 0.0, snes_stol = 0.0 }")
     out = shared_dir(tmp_path) / "out"
     assert main(["run", str(write(tmp_path, text)), "--out", str(out)]) == 1
     result = json.loads((out / "result.json").read_text())
