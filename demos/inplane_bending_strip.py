@@ -16,14 +16,13 @@ and the edge couple.  Run ``python3 demos/inplane_bending_strip.py --out
 results/inplane_bending_strip`` (also under ``mpirun -n 2``).
 """
 import argparse
-import re
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from fenics_fibershell import postprocess
-from fenics_fibershell.scene import load_text
+from fenics_fibershell.scene import load
 from fenics_fibershell.simulation import Simulation
 
 comm = MPI.COMM_WORLD
@@ -34,22 +33,19 @@ parser.add_argument("--betas", default="1e-4,1e-3,1e-2", help="beta_g values for
 args = parser.parse_args()
 log = (lambda m: print(m, flush=True)) if comm.rank == 0 else (lambda m: None)
 
-template = (HERE / "inplane_bending_strip.toml").read_text()
+SCENE = HERE / "inplane_bending_strip.toml"
 
 
-def scene_with(**values):
-    """The demo scene with some ``key = value`` lines replaced (written by rank 0)."""
-    text = template
-    for key, value in values.items():
-        text = re.sub(rf"^{key} = .*$", f"{key} = {value!r}", text, count=1, flags=re.M)
-    return load_text(text, comm)
+def scene_with(**parameters):
+    """The demo scene with some of its ``[parameters]`` changed."""
+    return load(SCENE, {f"parameters.{name}": value for name, value in parameters.items()})
 
 
 # ## 1. Small moment: the beam limit, for several beta_g
-mu, W, Lx, M = 1.0, 0.1, 1.0, 1e-5
+mu, W, Lx, M, beta_g = (load(SCENE)["parameters"][k] for k in ("mu", "W", "Lx", "M", "beta_g"))
 rows = []
 for beta in [float(b) for b in args.betas.split(",")]:
-    result = Simulation(scene_with(beta=beta), comm, log=lambda m: None).run()
+    result = Simulation(scene_with(beta_g=beta), comm, log=lambda m: None).run()
     EI = 2 * mu * W ** 3 / 12 + beta * W
     beam = M * W * Lx ** 2 / (2 * EI)
     rows.append({"beta_g": beta, "tip_uy": result["outputs"]["tip_uy"], "beam": beam,
@@ -59,7 +55,7 @@ for beta in [float(b) for b in args.betas.split(",")]:
         f"JIT {result['timings_s']['jit']:.1f} s")
 
 # ## 2. A large moment: the strip rolls up in its plane
-M_large = 0.3 * (2 * mu * W ** 3 / 12 + 1e-3 * W) / (W * Lx)      # end rotation of about 0.3 rad
+M_large = 0.3 * (2 * mu * W ** 3 / 12 + beta_g * W) / (W * Lx)      # end rotation of about 0.3 rad
 sim = Simulation(scene_with(M=M_large), comm, log=log)
 large = sim.run()
 shape = postprocess.evaluate(sim.mesh, {"x": sim.kin.current.x})  # current positions at points

@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -32,11 +31,12 @@ from typing import Callable
 from mpi4py import MPI
 
 from . import postprocess, verify
-from .scene import load
+from .scene import load, read, toml_value
 
-# Converged value of the discretisation (P4: 0.300592441 on 16 x 16, 0.300592452
-# on 32 x 32), inside the published 0.3006's rounding and equal to the peer
-# code's 0.300592 to its six digits; docs/accuracy.md.
+# This code's own P4 result (0.300592441 on 16 x 16, 0.300592452 on 32 x 32),
+# used as "converged" to measure errors below the published 0.3006's four
+# digits; not an independent reference (verify keeps the 0.3006 check).  It
+# equals the isogeometric peer's converged 0.300592 to its six digits; docs/accuracy.md.
 SCORDELIS_LO_CONVERGED = 0.3005925
 
 
@@ -48,8 +48,8 @@ class Benchmark:
     quantity: str
     exact: Callable          # scene -> exact value of `quantity` at t = 1
     scale: Callable          # scene -> the size the error is measured against
-    mesh_line: str           # regex of the scene line that sets the mesh size
-    meshes: list             # replacement lines, coarse to fine
+    mesh_key: str            # the scene key that sets the mesh size
+    meshes: list             # its values, coarse to fine
     quick_meshes: int        # how many of them --quick runs
     note: str = ""
     quick_penalty_only: bool = False   # --quick runs the penalty-only baseline here too
@@ -62,19 +62,19 @@ def _final(reference, name):
 BENCHMARKS = [
     Benchmark("pure_bending", "pure_bending.toml", "tip_u3", _final(verify.pure_bending_reference, "tip_u3"),
               lambda s: abs(verify.pure_bending_reference(s, 1.0)["tip_u3"]),
-              r"^cells = \[8, 4\]$", [f"cells = [{n}, {n // 2}]" for n in (4, 8, 16, 32)], 3,
+              "geometry.cells", [[n, n // 2] for n in (4, 8, 16, 32)], 3,
               "tip deflection, moment against curvature (ERRATA 3)"),
     Benchmark("annulus", "annulus.toml", "cut_force_y", _final(verify.annulus_reference, "cut_force_y"),
               lambda s: abs(verify.annulus_reference(s, 1.0)["cut_force_y"]),
-              r"h = 0\.2 \}", [f"h = {h} }}" for h in (0.8, 0.4, 0.2)], 3,
+              "geometry.options.h", [0.8, 0.4, 0.2], 3,
               "reaction on the cut, curved fibres with in-plane bending (ERRATA 5)"),
     Benchmark("cantilever_roll", "cantilever_roll.toml", "tip_u", _final(verify.cantilever_roll_reference, "tip_u"),
               lambda s: s["parameters"]["L"],
-              r"^cells = \[16, 1\]$", [f"cells = [{n}, 1]" for n in (8, 16, 32, 64)], 3,
+              "geometry.cells", [[n, 1] for n in (8, 16, 32, 64)], 3,
               "tip of the strip rolled to a full circle, exact Koiter solution, error / L"),
     Benchmark("scordelis_lo", "scordelis_lo.toml", "w_free_edge", lambda s: -SCORDELIS_LO_CONVERGED,
               lambda s: SCORDELIS_LO_CONVERGED,
-              r"^cells = \[8, 8\]$", [f"cells = [{n}, {n}]" for n in (4, 8, 16, 32)], 3,
+              "geometry.cells", [[n, n] for n in (4, 8, 16, 32)], 3,
               "free-edge midpoint deflection, geometrically linear", quick_penalty_only=True),
 ]
 
@@ -96,14 +96,14 @@ class Config:
         """Configurations with the same form set share compiled kernels."""
         return (self.benchmark.name, self.degree, self.consistent)
 
-    def scene_text(self) -> str:
-        text = (verify.BENCHMARKS / self.benchmark.scene).read_text()
-        for pattern, new in ((self.benchmark.mesh_line, self.benchmark.meshes[self.mesh]),
-                             (r"^degree = \d+$", f"degree = {self.degree}\npenalty = {self.alpha!r}\n"
-                                                 f"consistent = {str(self.consistent).lower()}")):
-            text, n = re.subn(pattern, new, text, flags=re.M)
-            assert n == 1, (self.benchmark.scene, pattern)
-        return text
+    @property
+    def scene(self) -> Path:
+        return verify.BENCHMARKS / self.benchmark.scene
+
+    def overrides(self) -> dict:
+        """The configuration as scene overrides (:func:`scene.load`)."""
+        return {self.benchmark.mesh_key: self.benchmark.meshes[self.mesh], "discretisation.degree": self.degree,
+                "discretisation.penalty": self.alpha, "discretisation.consistent": self.consistent}
 
 
 @dataclass
@@ -139,11 +139,11 @@ def fresh_mpi_env(env=None) -> dict:
             if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
 
 
-def run_process(scene_text: str, workdir: Path, env=None) -> tuple[dict, float]:
-    """``fibershell run`` on ``scene_text`` in a fresh process: (result.json, wall seconds)."""
-    scene = workdir / "scene.toml"
-    scene.write_text(scene_text)
-    command = [sys.executable, "-m", "fenics_fibershell.cli", "run", str(scene), "--out", str(workdir / "out")]
+def run_process(scene: Path, overrides: dict, workdir: Path, env=None) -> tuple[dict, float]:
+    """``fibershell run`` on ``scene`` with ``overrides`` (as ``--set``) in a fresh
+    process: (result.json, wall seconds)."""
+    command = [sys.executable, "-m", "fenics_fibershell.cli", "run", str(scene), "--out", str(workdir / "out"),
+               *(f"--set={key}={toml_value(value)}" for key, value in overrides.items())]
     start = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True, env=fresh_mpi_env(env))
     wall = time.perf_counter() - start
@@ -154,8 +154,8 @@ def run_process(scene_text: str, workdir: Path, env=None) -> tuple[dict, float]:
 
 
 def measure(config: Config, workdir: Path) -> dict:
-    result, wall = run_process(config.scene_text(), workdir)
-    scene = load(workdir / "scene.toml")
+    result, wall = run_process(config.scene, config.overrides(), workdir)
+    scene = load(config.scene, config.overrides())
     b = config.benchmark
     exact = b.exact(scene)
     computed = result["outputs"][b.quantity]
@@ -288,18 +288,14 @@ def summary_markdown(doc) -> str:
 
 # -- the cost of a Newton iteration ---------------------------------------------
 def iteration_cost(scene_name, cells):
-    """Time one Newton iteration (assemble F and J, numeric LU, solve) against one
-    full LU factorisation (symbolic + numeric, MUMPS) of the same Jacobian, on
-    the scene's mesh replaced by ``cells`` (the scene's degree)."""
-    from petsc4py import PETSc
-    from . import compat
+    """Time one Newton iteration (:func:`solver.newton_iteration`: assemble F and J,
+    numeric refactorisation, solve) against one full LU factorisation (analysis
+    and numeric, MUMPS) of the same Jacobian, both with the production settings
+    of ``solver.LINEAR_SOLVERS["direct"]``, on the scene's mesh replaced by
+    ``cells`` (the scene's degree)."""
+    from . import compat, solver
     from .simulation import Simulation
-    text = (verify.BENCHMARKS / scene_name).read_text()
-    text, n = re.subn(r"^cells = \[.*\]$", f"cells = [{cells[0]}, {cells[1]}]", text, flags=re.M)
-    assert n == 1, scene_name
-    path = Path(tempfile.mkdtemp(prefix="fibershell-cost-")) / scene_name
-    path.write_text(text)
-    sim = Simulation(load(path), log=lambda m: None)
+    sim = Simulation(load(verify.BENCHMARKS / scene_name, {"geometry.cells": list(cells)}), log=lambda m: None)
     p = sim.problem
     p.compile()
     p.t.value = 1.0
@@ -315,33 +311,21 @@ def iteration_cost(scene_name, cells):
         return best
 
     def assemble():
-        p._F(None, x, p.b)
-        p._J(None, x, p.A, p.A)
+        solver.assemble_residual(p, x)
+        solver.assemble_jacobian(p)
     assembly = clock(assemble)
-    y = p.b.duplicate()
 
     def fresh_lu():
-        ksp = PETSc.KSP().create(p.mesh.comm)
-        ksp.setOperators(p.A)
-        ksp.setType("preonly")
-        ksp.getPC().setType("lu")
-        ksp.getPC().setFactorSolverType("mumps")
-        ksp.getPC().setFactorSetUpSolverType()
-        ksp.getPC().getFactorMatrix().setMumpsIcntl(14, 100)
-        ksp.setUp()
-        return ksp
-
-    lu = clock(lambda: fresh_lu().destroy())
-    ksp = fresh_lu()
-
-    def newton_iteration():        # as in SNES: the new J has the same pattern, a numeric refactorisation
-        assemble()
-        ksp.solve(p.b, y)
-    iteration = clock(newton_iteration)
-    ksp.destroy()
+        lu = solver.LinearSolver(p.mesh.comm, "direct")
+        lu.factor(p.A)
+        return lu
+    lu_s = clock(lambda: fresh_lu().close())
+    lu = fresh_lu()                # later factorisations on this one are numeric only, as in SNES
+    iteration = clock(lambda: solver.newton_iteration(p, x.copy(), lu))
+    lu.close()
     return {"scene": scene_name, "cells": list(cells), "degree": p.degree, "dofs": p.num_dofs,
-            "assembly_s": assembly, "lu_s": lu, "refactor_solve_s": iteration - assembly,
-            "iteration_s": iteration, "iteration_over_lu": iteration / lu}
+            "assembly_s": assembly, "lu_s": lu_s, "refactor_solve_s": iteration - assembly,
+            "iteration_s": iteration, "iteration_over_lu": iteration / lu_s}
 
 
 def fitted_exponent(points) -> float:
@@ -367,29 +351,24 @@ def plot_iteration_cost(cost, path):
 
 
 # -- only the effects a scene calls for -------------------------------------------
-GEODESIC_BENDING = """
-[[energy]]
-term = "fibre_bending"
-fibres = ["warp", "weft"]
-mode = "geodesic"
-beta = {beta}
-"""
+GEODESIC_BENDING = {"term": "fibre_bending", "fibres": ["warp", "weft"], "mode": "geodesic"}
 
 
 def unused_effect(work: Path, log=say) -> list:
     """The biaxial membrane scene with in-plane bending left out, given with
     ``beta_g = 0``, and switched on: each run in a fresh process with an empty
     JIT cache, so the JIT time is the cold compile of exactly the forms built."""
-    base = (verify.BENCHMARKS / "biaxial.toml").read_text()
-    variants = {"in-plane bending left out": base,
-                "beta_g = 0 given": base + GEODESIC_BENDING.format(beta="0.0"),
-                "beta_g = 1e-3": base + GEODESIC_BENDING.format(beta="1e-3")}
+    scene = verify.BENCHMARKS / "biaxial.toml"
+    extra = f"energy[{len(read(scene)['energy'])}]"          # appended to the scene's terms
+    variants = {"in-plane bending left out": {},
+                "beta_g = 0 given": {extra: {**GEODESIC_BENDING, "beta": 0.0}},
+                "beta_g = 1e-3": {extra: {**GEODESIC_BENDING, "beta": 1e-3}}}
     rows = []
-    for k, (name, text) in enumerate(variants.items()):
+    for k, (name, overrides) in enumerate(variants.items()):
         run_dir = work / f"effect{k}"
         run_dir.mkdir()
         env = {**os.environ, "XDG_CACHE_HOME": str(run_dir / "cache")}
-        result, wall = run_process(text, run_dir, env=env)
+        result, wall = run_process(scene, overrides, run_dir, env=env)
         t = result["timings_s"]
         rows.append({"variant": name, "effects": result["effects"], "not_built": result["effects_not_built"],
                      "compiled_forms": t["jit_compiled_forms"], "jit_cold_s": t["jit_cold"],

@@ -17,7 +17,8 @@ The first line is the consistency term: a smooth solution satisfies the
 discrete equations (it is the edge part of ``int P : delta x_,ab``).  It is
 the *incomplete* variant: the symmetrising term ``{dP[v]} : (j nu nu)`` is
 left out, so the Jacobian needs one derivative of ``P`` rather than two
-(the symmetric form did not compile in 30 min for the full model).  The
+(with both, the full model's facet Jacobian was still in gcc after 980 s of
+CPU and was killed: ``shared/notes/C1-INTERIOR-PENALTY.md``).  The
 second line penalises only the jump component along the director ``q``
 (``n`` or ``c_i``) that the effect resists, with its reference-state
 stiffness ``D(nu)``: a membrane-only scene gets no edge terms at all.  The

@@ -19,8 +19,9 @@ def _info(_args) -> int:
 
 
 def _run(args) -> int:
+    from .scene import parse_overrides
     from .simulation import run_scene
-    result = run_scene(args.scene, args.out)
+    result = run_scene(args.scene, args.out, overrides=parse_overrides(args.set))
     if MPI.COMM_WORLD.rank == 0:
         print(f"wrote {args.out}/result.json ({result['status']})")
     return 0 if result["status"] == "ok" else 1
@@ -48,13 +49,18 @@ def _bench(args) -> int:
 
 
 def main(argv=None) -> int:
+    from . import compat
     from .scene import SceneError
+    compat.initialise()
     parser = argparse.ArgumentParser(prog="fibershell", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("info", help="print the versions of the numerical stack").set_defaults(run=_info)
     run = sub.add_parser("run", help="run a scene file")
     run.add_argument("scene", help="scene file (TOML)")
     run.add_argument("--out", required=True, help="output directory (replaced whole on success)")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="override a scene value before validation, e.g. --set geometry.cells=[16,8] "
+                          "--set energy[2].beta=1e-3 (repeatable; VALUE is read as TOML)")
     run.set_defaults(run=_run)
     verify = sub.add_parser("verify", help="run the benchmark suite against its analytic references")
     verify.add_argument("--json", help="also write the table as JSON")

@@ -1,20 +1,16 @@
 """Every call that depends on the DOLFINx version (0.5.2, Debian 12) lives here.
 
 A port to a newer DOLFINx touches this file only.  The rest of the package
-sees meshes, UFL expressions, and NumPy arrays.
+sees meshes, function spaces and Functions as opaque objects, UFL expressions,
+NumPy arrays and PETSc objects (vectors, matrices, solvers).
 """
 from __future__ import annotations
 
 import logging
-import os
-import shutil
-import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 import ufl
-import ufl.corealg.traversal
 from mpi4py import MPI
 from petsc4py import PETSc
 
@@ -28,10 +24,6 @@ import dolfinx.mesh
 
 DOLFINX_VERSION = dolfinx.__version__
 
-# FFCx 0.5 builds every kernel with cffi verbose=True, and setuptools' distutils
-# then logs the gcc command lines at INFO on the root logger (resetting its
-# level each time).  A filter on the root logger itself drops just those.
-logging.getLogger().addFilter(lambda record: record.levelno >= logging.WARNING)
 
 # Interior-facet integrals need ghosted shared facets: with GhostMode.none a
 # 2-rank run silently loses facets (shared/notes/DOLFINX-0.5.2-FACTS.md).
@@ -251,12 +243,28 @@ def dirichlet_bc(V, component: int, dofs, value_function):
 # cache before it gives up (TimeoutError); the largest shell kernels take a minute.
 JIT_PARAMS = {"timeout": 900}
 
-# UFL orders the two operands of a sum of Constants by their repr, which holds the
-# Constant's global count: "...9)" sorts after "...10)", so the same scene built
-# after 9 or after 10 Constants gives a different expression and a new JIT
-# signature (a recompile of up to a minute).  Counts of one width sort as numbers:
-# start the counter at 10**9.
-ufl.constant.Constant._globalcount = max(ufl.constant.Constant._globalcount, 10 ** 9)
+def _warnings_only(record) -> bool:
+    return record.levelno >= logging.WARNING
+
+
+def initialise() -> None:
+    """Start-up settings of the stack; idempotent, called by every entry point
+    (the CLI, :class:`~fenics_fibershell.simulation.Simulation`, the tests).
+
+    * FFCx 0.5 builds every kernel with cffi verbose=True, and setuptools'
+      distutils then logs the gcc command lines at INFO on the root logger
+      (resetting its level each time): a filter on the root logger itself
+      drops just those.
+    * UFL orders the two operands of a sum of Constants by their repr, which
+      holds the Constant's global count: "...9)" sorts after "...10)", so the
+      same scene built after 9 or after 10 Constants gives a different
+      expression and a new JIT signature (a recompile of up to a minute).
+      Counts of one width sort as numbers: the counter starts at 10**9.
+    """
+    root = logging.getLogger()
+    if _warnings_only not in root.filters:
+        root.addFilter(_warnings_only)
+    ufl.constant.Constant._globalcount = max(ufl.constant.Constant._globalcount, 10 ** 9)
 
 
 def expand(ufl_form):
@@ -277,59 +285,51 @@ def compile_expanded(expanded, jit_params=None):
     return None if expanded is None else dolfinx.fem.form(expanded, jit_params={**JIT_PARAMS, **(jit_params or {})})
 
 
-def fill_jit_cache(ufl_forms, comm, jit_params=None) -> list:
-    """Compile expanded ``ufl_forms`` into the JIT cache, shared out over the ranks.
+def jit_cache_dir() -> Path:
+    """The folder of FFCx's JIT cache (every rank sees the same)."""
+    return Path(dolfinx.jit.get_parameters()["cache_dir"]).expanduser()
 
-    DOLFINx compiles every form on rank 0 while the other ranks wait (busy, in
-    an MPI reduction).  Here forms with equal signatures are compiled once, the
-    largest first; each rank takes the next unclaimed one (an exclusive claim
-    file in a directory all ranks see), compiles it alone and waits for the
-    others without spinning.  Afterwards every rank loads every form from the
-    cache.  Returns ``(seconds, compiled)`` per form, the same on every rank;
-    ``compiled`` is False for a form found in the cache (warm).
-    """
+
+def compile_into_cache(expanded, jit_params=None) -> bool:
+    """FFCx + gcc for one expanded form on this rank alone; True if it compiled
+    (False: found in the cache)."""
     params = {**JIT_PARAMS, **(jit_params or {})}
-    unique = {}
-    for form in ufl_forms:
-        unique.setdefault(form.signature(), form)
-    order = sorted(unique, key=lambda sig: -_size(unique[sig]))
-    claims = None
-    if comm.size > 1 and comm.rank == 0:
-        cache = Path(dolfinx.jit.get_parameters()["cache_dir"]).expanduser()
-        cache.mkdir(parents=True, exist_ok=True)
-        claims = tempfile.mkdtemp(prefix="claims-", dir=cache)
-    claims = comm.bcast(claims, root=0)
-    mine = {}
-    for k, signature in enumerate(order):
-        if claims is not None:
-            try:
-                os.close(os.open(os.path.join(claims, str(k)), os.O_CREAT | os.O_EXCL))
-            except FileExistsError:
-                continue
-        start = time.perf_counter()
-        _, _, code = dolfinx.jit.ffcx_jit(MPI.COMM_SELF, unique[signature],
-                                          form_compiler_params={"scalar_type": "double"}, jit_params=params)
-        mine[signature] = (time.perf_counter() - start, code[0] is not None)
-    if claims is not None:
-        idle_barrier(comm)
-        if comm.rank == 0:
-            shutil.rmtree(claims, ignore_errors=True)
-    done = {}
-    for part in comm.allgather(mine):
-        done.update(part)
-    return [done[form.signature()] for form in ufl_forms]
+    _, _, code = dolfinx.jit.ffcx_jit(MPI.COMM_SELF, expanded, form_compiler_params={"scalar_type": "double"},
+                                      jit_params=params)
+    return code[0] is not None
 
 
-def _size(form) -> int:
-    """Distinct nodes of a form's expression graphs: a proxy for its compile time."""
-    return sum(sum(1 for _ in ufl.corealg.traversal.unique_pre_traversal(i.integrand())) for i in form.integrals())
+def num_global_dofs(V) -> int:
+    """Global number of unknowns of a (mixed) space."""
+    return V.dofmap.index_map.size_global * V.dofmap.index_map_bs
 
 
-def idle_barrier(comm, poll=0.02) -> None:
-    """An MPI barrier that sleeps while it waits (``comm.Barrier`` spins a core)."""
-    request = comm.Ibarrier()
-    while not request.Test():
-        time.sleep(poll)
+def num_owned_dofs(V) -> int:
+    """Unknowns owned by this rank (the first ones of its local arrays)."""
+    return V.dofmap.index_map.size_local * V.dofmap.index_map_bs
+
+
+def global_sum(comm, values) -> float:
+    """Sum of ``values`` over all ranks."""
+    return comm.allreduce(float(np.sum(values)), op=MPI.SUM)
+
+
+def displacement_function(W, mixed: bool):
+    """A Function on the displacement space of ``W`` and, for a mixed ``W``,
+    the positions of its dofs in ``W`` (None otherwise)."""
+    space, dofs = W.sub(0).collapse() if mixed else (W, None)
+    return function(space), dofs
+
+
+def embed(fn, dofs, state) -> np.ndarray:
+    """The local array of ``state``'s space holding ``fn``'s values at ``dofs``
+    (all of it if ``dofs`` is None) and 0 elsewhere."""
+    out = np.zeros_like(state.x.array)
+    if dofs is None:
+        out[:] = fn.x.array
+    else:
+        out[np.asarray(dofs)] = fn.x.array
+    return out
 
 
 def has_interior_facet_integrals(form) -> bool:
@@ -391,6 +391,11 @@ def assemble_matrix_into(A, forms, bcs):
 def petsc_vector(function):
     """The PETSc vector behind a Function (ghosted)."""
     return function.vector
+
+
+def ghost_update(x) -> None:
+    """Refresh the ghost entries of PETSc vector ``x`` from their owners."""
+    x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
 
 
 def assign_vector(function, x) -> None:

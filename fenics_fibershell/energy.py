@@ -60,6 +60,78 @@ class Effect:
         return bool(self.penalties)
 
 
+# --- declarations: the scene's view of each term --------------------------------
+REQUIRED = object()
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scene key of an energy term.
+
+    ``kind``: ``"stiffness"`` (a number >= 0 or the name of a ``[parameters]``
+    entry), ``"length"`` (the same), ``"ratio"`` (a Poisson ratio in (-1, 0.5)),
+    ``"field"`` (a number >= 0 or an expression of ``x, y, r, phi``),
+    ``"families"`` (fibre family names), ``"pair"`` (two different ones),
+    ``"structural_matrix"`` (2x2 symmetric positive semi-definite), ``bool``, or
+    a tuple of allowed strings.
+    """
+    kind: object
+    default: object = REQUIRED
+    units: str = ""
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Term:
+    """An energy term as a scene names it: its keys, the stiffnesses whose all
+    being 0 switches it off (never built, never compiled), a one-line
+    description, its builder ``build(model, entry) -> [Effect]`` and, for
+    terms with Lagrange multipliers, the families that get a multiplier field."""
+    name: str
+    description: str
+    keys: dict
+    switch: tuple
+    build: Callable
+    multipliers: Callable | None = None
+    check: Callable | None = None      # entry -> (key, message) of an inconsistency, or None
+
+
+TERMS: dict[str, Term] = {}
+
+
+def declare(name: str, description: str, keys: dict, switch=(), multipliers=None, check=None):
+    """Register the decorated ``build(model, entry)`` as scene term ``name``.
+
+    ``model`` gives ``kin``, ``value(v)`` (a scene number or expression as UFL),
+    ``fibres(names)`` (``[(name, Fibre)]``), ``family(name)`` (its index) and
+    ``multiplier(name)`` (its field); ``entry`` is the validated scene table."""
+    def register(build):
+        TERMS[name] = Term(name, description, keys, tuple(switch), build, multipliers, check)
+        return build
+    return register
+
+
+def terms_table() -> str:
+    """The Markdown table of :data:`TERMS` (docs/scenes.md holds it verbatim)."""
+    def key_text(key, k):
+        kind = " or ".join(f"`{c}`" for c in k.kind) if isinstance(k.kind, tuple) else (
+            "true/false" if k.kind is bool else k.kind.replace("_", " "))
+        default = "required" if k.default is REQUIRED else f"default `{str(k.default).lower() if isinstance(k.default, bool) else k.default}`"
+        units = f", {k.units}" if k.units else ""
+        doc = f": {k.doc}" if k.doc else ""
+        return f"`{key}` ({kind}, {default}{units}){doc}"
+    rows = ["| `term` | keys | switched off when all 0 | energy density (per reference area) |", "|---|---|---|---|"]
+    for t in TERMS.values():
+        keys = "; ".join(key_text(key, k) for key, k in t.keys.items())
+        switch = ", ".join(f"`{k}`" for k in t.switch) or "never"
+        rows.append(f"| `{t.name}` | {keys} | {switch} | {t.description} |")
+    return "\n".join(rows) + "\n"
+
+
+STIFFNESS = "force/length"
+FAMILIES = Key("families", doc="the fibre families it acts on (one effect each)")
+
+
 def matrix(kin: Kinematics, mu, K, dilatation: str = "quadratic") -> Effect:
     """Isotropic matrix ``U(J) + mu/2 (I1 - 2 - 2 ln J)`` (e:eg_W1, ERRATA item 1).
 
@@ -71,6 +143,15 @@ def matrix(kin: Kinematics, mu, K, dilatation: str = "quadratic") -> Effect:
     dU = {"quadratic": K * (J - 1), "none": 0.0}[dilatation]
     tau = J * dU * kin.current.a_AB + mu * (kin.reference.a_AB - kin.current.a_AB)   # (e:eg_tauab_W1)
     return Effect("matrix", U + 0.5 * mu * (kin.I1 - 2 - 2 * ln(J)), tau=tau)
+
+
+@declare("matrix", "`K/2 (J-1)^2 + mu/2 (I1 - 2 - 2 ln J)` (e:eg_W1, ERRATA 1)",
+         {"mu": Key("stiffness", units=STIFFNESS, doc="shear modulus"),
+          "K": Key("field", 0.0, STIFFNESS, "bulk modulus, may vary in space"),
+          "dilatation": Key(("quadratic", "none"), "quadratic", doc="`none` drops `U(J)`")},
+         switch=("mu", "K"))
+def _matrix_term(model, e):
+    return [matrix(model.kin, model.value(e["mu"]), model.value(e["K"]), e["dilatation"])]
 
 
 def fibre_stretch(fibre: Fibre, eps_L, name: str, compression: bool = True) -> Effect:
@@ -87,11 +168,27 @@ def fibre_stretch(fibre: Fibre, eps_L, name: str, compression: bool = True) -> E
     return Effect(f"fibre_stretch[{name}]", W, tau=tension * ufl.outer(fibre.L_alpha, fibre.L_alpha))
 
 
+@declare("fibre_stretch", "`eps_L/8 (Lambda - 1)^2`", {
+    "fibres": FAMILIES, "eps_L": Key("stiffness", units=STIFFNESS),
+    "compression": Key(bool, True, doc="false: no energy for `Lambda < 1` (fibres that buckle)")},
+    switch=("eps_L",))
+def _fibre_stretch_term(model, e):
+    return [fibre_stretch(f, model.value(e["eps_L"]), n, e["compression"]) for n, f in model.fibres(e["fibres"])]
+
+
 def fibre_angle(kin: Kinematics, k: int, m: int, eps_a, name: str) -> Effect:
     """Angle linkage of families k, m: ``eps_a/4 (gamma_km - gamma^0_km)^2`` (e:eg_W1)."""
     dgamma = kin.gamma(k, m) - kin.gamma0(k, m)
     tau = eps_a * dgamma * ufl.sym(ufl.outer(kin.fibres[k].L_alpha, kin.fibres[m].L_alpha))
     return Effect(f"fibre_angle[{name}]", eps_a / 4 * dgamma ** 2, tau=tau)
+
+
+@declare("fibre_angle", "`eps_a/4 (gamma_12 - gamma_12^0)^2`",
+         {"fibres": Key("pair", doc="two families"), "eps_a": Key("stiffness", units=STIFFNESS)},
+         switch=("eps_a",))
+def _fibre_angle_term(model, e):
+    a, b = e["fibres"]
+    return [fibre_angle(model.kin, model.family(a), model.family(b), model.value(e["eps_a"]), f"{a},{b}")]
 
 
 # eps_ab: c_beta = sqrt(det a) eps_gamma_beta l^gamma for c = n x l
@@ -154,6 +251,14 @@ def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Eff
                   **{("Mbar0" if mode == "geodesic" else "M0"): couple})
 
 
+@declare("fibre_bending", "`beta/2 m^2`, `m` the chosen curvature change of Table 1; `geodesic` is in-plane bending",
+         {"fibres": FAMILIES, "mode": Key(MODES, doc="out-of-plane, in-plane bending or geodesic torsion"),
+          "measure": Key(MEASURES, "nominal"), "beta": Key("stiffness", units="force x length")},
+         switch=("beta",))
+def _fibre_bending_term(model, e):
+    return [fibre_bending(f, e["mode"], model.value(e["beta"]), e["measure"], n) for n, f in model.fibres(e["fibres"])]
+
+
 def director_gradient_bending(kin: Kinematics, k: int, H, name: str) -> Effect:
     """In-plane bending through the director gradient, the route ``W(a, b, bbar)`` (e:WEKoo).
 
@@ -183,6 +288,15 @@ def director_gradient_bending(kin: Kinematics, k: int, H, name: str) -> Effect:
                   tau=ufl.zero((2, 2)), Mbar0=Mbar0)
 
 
+@declare("director_gradient", "`1/2 H_ij (Kbar : h_i)(Kbar : h_j)`, `h_1 = L L`, `h_2 = sym(L C_0)` (e:WEKoo)",
+         {"fibres": FAMILIES, "H": Key("structural_matrix", units="force x length",
+                                      doc="`[[H11, H12], [H12, H22]]`; `H11` alone is the nominal in-plane bending")},
+         switch=("H",))
+def _director_gradient_term(model, e):
+    H = [[model.value(v) for v in row] for row in e["H"]]
+    return [director_gradient_bending(model.kin, model.family(n), H, n) for n, _ in model.fibres(e["fibres"])]
+
+
 def koiter(kin: Kinematics, E, nu, thickness) -> Effect:
     """Isotropic Koiter (St Venant–Kirchhoff) shell.
 
@@ -209,6 +323,13 @@ def koiter(kin: Kinematics, E, nu, thickness) -> Effect:
                   P=ufl.outer(kin.current.n, M0), tau=membrane * H_contract(kin.E_ab), M0=M0)
 
 
+@declare("koiter", "isotropic St Venant-Kirchhoff (Koiter) shell",
+         {"E": Key("stiffness", units="force/length^2"), "nu": Key("ratio"), "thickness": Key("length", units="length")},
+         switch=("E",))
+def _koiter_term(model, e):
+    return [koiter(model.kin, model.value(e["E"]), model.value(e["nu"]), model.value(e["thickness"]))]
+
+
 def inextensibility_penalty(fibre: Fibre, penalty, name: str) -> Effect:
     """Inextensibility ``g = Lambda - 1 = 0`` by a penalty ``penalty/2 g^2``."""
     return Effect(f"inextensible[{name}]", 0.5 * penalty * (fibre.Lambda - 1) ** 2,
@@ -220,3 +341,24 @@ def inextensibility_multiplier(fibre: Fibre, q, name: str) -> Effect:
     ``q`` is the multiplier field (force/length), ``g = Lambda - 1``."""
     return Effect(f"inextensible[{name}]", q * (fibre.Lambda - 1),
                   tau=2 * q * ufl.outer(fibre.L_alpha, fibre.L_alpha))   # (e:constrainedW_stress)
+
+
+def _multiplier_families(e):
+    return e["fibres"] if e["method"] == "multiplier" else []
+
+
+def _penalty_given(e):
+    if e["method"] == "penalty" and e["penalty"] == 0.0:
+        return "penalty", "method 'penalty' needs penalty > 0"
+    return None
+
+
+@declare("inextensible", "`q (Lambda - 1)` with a multiplier field `q` per family (e:constrainedW; P(k-1), mixed "
+         "with `u`), or `penalty/2 (Lambda - 1)^2`",
+         {"fibres": FAMILIES, "method": Key(("multiplier", "penalty"), "multiplier"),
+          "penalty": Key("stiffness", 0.0, STIFFNESS, "for `method = \"penalty\"`, > 0")},
+         multipliers=_multiplier_families, check=_penalty_given)
+def _inextensible_term(model, e):
+    if e["method"] == "multiplier":
+        return [inextensibility_multiplier(f, model.multiplier(n), n) for n, f in model.fibres(e["fibres"])]
+    return [inextensibility_penalty(f, model.value(e["penalty"]), n) for n, f in model.fibres(e["fibres"])]

@@ -117,7 +117,6 @@ class Fibre:
         self.c_cov = S.a_cov.T * self.c                        # c_alpha = c . a_alpha
         self.c_alpha = S.a_con.T * self.c                      # c^alpha = c . a^alpha
         self.Gamma_c = as_tensor(self.c[i] * S.da[i, al, be], (al, be))   # (e:Gama_c_and_ell)
-        self.Gamma_l = as_tensor(self.l[i] * S.da[i, al, be], (al, be))   # (e:Gama_c_and_ell)
         self.dL_alpha = grad(self.L_alpha)                     # L^alpha_,beta
         self.Lhat_up = self.dL_alpha / self.lam                # hat L^alpha_,beta (e:Lhatdefine)
         self.Lhat_down = S.a_ab * self.Lhat_up                 # hat L_alpha,beta (e:Lhatdefine)

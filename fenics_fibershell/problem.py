@@ -1,51 +1,21 @@
-"""The discrete problem and its solution: forms per effect, PETSc SNES, load stepping.
+"""The discrete problem: spaces, forms per effect, boundary conditions and loads.
 
 A :class:`ShellProblem` holds the displacement space on the parameter mesh,
 the load parameter ``t`` (0 to 1 along the load path), the energy effects and
 the boundary conditions.  :meth:`ShellProblem.compile` JIT-compiles one
 residual and one Jacobian form *per effect* (small kernels compile much faster
 than one large one, and an effect that a scene does not name is never built).
-:class:`LoadStepper` walks ``t`` from 0 to 1 with Newton (SNES) at each step
-and halves the step on divergence.
+Solving it is :mod:`fenics_fibershell.solver`'s business.
 """
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
 
-import numpy as np
 import ufl
-from mpi4py import MPI
-from petsc4py import PETSc
 
-from . import c1, compat, stability
+from . import c1, compat, jit, stability
 from .kinematics import Kinematics
-
-SNES_OPTIONS = {
-    "snes_type": "newtonls",
-    "snes_linesearch_type": "basic",   # 'bt' stalled on shells (DOLFINX-0.5.2-FACTS.md)
-    "snes_divergence_tolerance": -1,   # the default DTOL stops after one step
-    # |F| has a round-off floor that grows with stiffness and mesh size: the step
-    # test (|dx| < stol |x|) ends Newton there instead of an absolute |F| target.
-    "snes_rtol": 1e-10, "snes_atol": 1e-12, "snes_stol": 1e-11, "snes_max_it": 25,
-}
-
-# The linear solver of each Newton iteration, by the scene's `solver.linear_solver`
-# (docs/scaling.md has the measurements behind the choice).
-LINEAR_SOLVERS = {
-    # MUMPS LU: the default.  C0-IP Kirchhoff-Love Jacobians are fourth-order
-    # operators with a membrane/bending stiffness ratio ~ (R/t)^2: algebraic
-    # multigrid (GAMG, BoomerAMG) and ILU did not converge on them.
-    # MUMPS keeps its default workspace relaxation ICNTL(14) = 20%: with 100% its
-    # single allocation for 1e6 P3 dofs on one rank (29 GB) exceeded the 24 GiB.
-    "direct": {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"},
-    # GMRES with overlapping additive Schwarz, one subdomain per rank, each
-    # factorised by MUMPS on its own rank: no distributed factorisation.
-    "iterative": {"ksp_type": "gmres", "ksp_gmres_restart": 100, "ksp_rtol": 1e-8, "ksp_max_it": 400,
-                  "pc_type": "asm", "pc_asm_overlap": 4, "sub_ksp_type": "preonly", "sub_pc_type": "lu",
-                  "sub_pc_factor_mat_solver_type": "mumps"},
-}
-
 
 @dataclass
 class Edge:
@@ -121,7 +91,6 @@ class ShellProblem:
         self.slope_edges = []          # (edge, u_D, None) clamped or (edge, None, e) symmetric about e
         self.bcs, self._bc_updates = [], []
         self.reaction_dofs = {}        # (edge, component) -> local dofs
-        self.moment_edges = {}         # edge -> compiled support (Nitsche) residual, see reaction_moment
         self.timings = Timings()
 
     # -- model ---------------------------------------------------------------
@@ -179,6 +148,13 @@ class ShellProblem:
         self.prescribe(edge, component, ufl.as_ufl(0.0))
         self.slope_edges.append((self.edge(edge), None, ufl.unit_vector(component, 3)))
 
+    def support_residual(self, edge: str):
+        """The weak (Nitsche) slope constraint of ``edge`` over every second-order
+        effect (expanded), or None if it has none: part of its support actions."""
+        parts = [self._slope_edge_residual(e, *slope_edge) for slope_edge in self.slope_edges
+                 if slope_edge[0].name == edge for e in self.effects if e.second_order]
+        return compat.expand(sum(parts)) if parts else None
+
     def _slope_edge_residual(self, effect, edge, u_D, plane_normal):
         if plane_normal is None:
             return c1.clamped_edge(effect, self.kin, self.u, self.v, u_D, self.alpha, self.consistent,
@@ -228,20 +204,22 @@ class ShellProblem:
                 form += self._slope_edge_residual(effect, *slope_edge)
         return form
 
-    def compile(self, jit_params=None):
+    def compile(self, jit_params=None, extra=()) -> dict:
         """Compile residual and Jacobian forms, one pair per effect (and loads).
 
         All forms are first compiled into the JIT cache, under MPI shared out
-        over the ranks (:func:`compat.fill_jit_cache`); then every rank loads them."""
+        over the ranks (:func:`jit.fill_cache`); then every rank loads them.
+        ``extra`` are ``(name, expanded form or None)`` of other forms to share
+        the fill (the outputs'); returns them compiled, by name."""
         pairs = [(e.name, self.effect_residual(e)) for e in self.effects]
         if self.external:
             pairs.append(("loads", -sum(self.external)))
         named = [(name, compat.expand(F), compat.expand(ufl.derivative(F, self.state, self.trial)))
                  for name, F in pairs]       # (effect, residual, Jacobian or None for dead loads)
-        supports = [(f"reaction moment {edge}", support, None) for edge, support in self._reaction_supports()]
-        forms = [(name, f) for name, F, J in named + supports for f in (F, J) if f is not None]
+        forms = [(name, f) for name, F, J in named for f in (F, J) if f is not None]
+        forms += [(name, f) for name, f in extra if f is not None]
         start = time.perf_counter()
-        filled = compat.fill_jit_cache([f for _, f in forms], self.mesh.comm, jit_params)
+        filled = jit.fill_cache([f for _, f in forms], self.mesh.comm, jit_params)
         for (name, _), (seconds, compiled) in zip(forms, filled):
             self.timings.jit_per_form[name] = self.timings.jit_per_form.get(name, 0.0) + seconds
             if compiled and name not in self.timings.jit_compiled:
@@ -250,8 +228,7 @@ class ShellProblem:
         self.timings.jit_fill = load - start
         self.residual_forms = [compat.compile_expanded(F, jit_params) for _, F, _ in named]
         self.jacobian_forms = [compat.compile_expanded(J, jit_params) for _, _, J in named if J is not None]
-        if self.moment_edges:
-            self._compile_reaction_moments(supports, jit_params)
+        compiled = {name: compat.compile_expanded(f, jit_params) for name, f in extra}
         self.timings.jit_load = time.perf_counter() - load
         self.timings.jit = time.perf_counter() - start
         # Interior-facet forms have the widest sparsity: cell and boundary couplings are inside it.
@@ -259,12 +236,12 @@ class ShellProblem:
                       self.jacobian_forms[0])
         self.A = compat.create_matrix(widest)
         self.b = compat.create_vector(self.residual_forms[0])
+        return compiled
 
     @property
     def num_dofs(self) -> int:
         """Global number of unknowns (displacement and multipliers)."""
-        index_map = self.W.dofmap.index_map
-        return index_map.size_global * self.W.dofmap.index_map_bs
+        return compat.num_global_dofs(self.W)
 
     @property
     def num_multiplier_dofs(self) -> int:
@@ -279,262 +256,3 @@ class ShellProblem:
     def displacement(self):
         """The displacement as a Function of its own space (for output)."""
         return compat.collapse_sub(self.state, 0) if self.q else self.state
-
-    # -- SNES callbacks ----------------------------------------------------------
-    def _F(self, snes, x, b):
-        start = time.perf_counter()
-        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-        compat.assign_vector(self.state, x)
-        compat.assemble_vector_into(b, self.residual_forms)
-        compat.set_bc_residual(b, self.bcs, x)
-        self.timings.assembly += time.perf_counter() - start
-
-    def _J(self, snes, x, A, P):
-        start = time.perf_counter()
-        compat.assemble_matrix_into(A, self.jacobian_forms, self.bcs)
-        self.timings.assembly += time.perf_counter() - start
-
-    def reactions(self):
-        """Resultant internal force on each constrained (edge, component), from the
-        assembled residual without boundary conditions (sum of nodal forces)."""
-        compat.assemble_vector_into(self.b, self.residual_forms)
-        owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
-        values = self.b.array_r
-        out = {}
-        for key, dofs in self.reaction_dofs.items():
-            local = float(values[dofs[dofs < owned]].sum())
-            out[key] = self.mesh.comm.allreduce(local, op=MPI.SUM)
-        return out
-
-
-    # -- reaction moments ------------------------------------------------------------
-    def track_reaction_moment(self, edge: str):
-        """Ask for :meth:`reaction_moment` on ``edge`` (before :meth:`compile`)."""
-        self.edge(edge)
-        self.moment_edges[edge] = None
-
-    def _reaction_supports(self):
-        """``(edge, Nitsche residual or None)``: the weak slope constraint of each tracked edge."""
-        out = []
-        for edge in self.moment_edges:
-            support = [self._slope_edge_residual(e, *slope_edge)
-                       for slope_edge in self.slope_edges if slope_edge[0].name == edge
-                       for e in self.effects if e.second_order]
-            out.append((edge, compat.expand(sum(support)) if support else None))
-        return out
-
-    def _compile_reaction_moments(self, supports, jit_params):
-        self._axis = compat.constant(self.mesh, (0.0, 0.0, 1.0))
-        self._point = compat.constant(self.mesh, (0.0, 0.0, 0.0))
-        rotation = ufl.cross(self._axis, self.X + self.u - self._point)
-        # for a mixed space, the rotation lives on the collapsed displacement space
-        space, self._rotation_map = self.U.collapse() if self.q else (self.W, None)
-        self._rotation = compat.function(space)
-        self._rotation_expr = compat.interpolation_expression(rotation, self._rotation.function_space)
-        for (_, support, _), edge in zip(supports, self.moment_edges):
-            edge_dofs, layer_dofs = compat.edge_and_layer_dofs(self.U, self.facet_tags, self.edge(edge).tag)
-            self.moment_edges[edge] = (compat.compile_expanded(support, jit_params),
-                                       edge_dofs, layer_dofs)
-
-    def reaction_moment(self, edge: str, axis, point) -> float:
-        """Moment (force x length) about the line through ``point`` along the unit
-        ``axis`` (current configuration) that the supports of ``edge`` exert on the shell.
-
-        It is the virtual work of the support actions on the virtual rotation
-        ``v = axis x (x - point)``, read off the assembled residual: the nodal
-        reactions of the edge's prescribed dofs plus its weak (Nitsche) slope
-        constraint, ``sum_E R_i v_i - N_E(v)`` (nodes shared with another
-        constrained edge count for this one).
-        """
-        support, edge_dofs, layer_dofs = self.moment_edges[edge]
-        self._axis.value[:] = np.asarray(axis, float) / np.linalg.norm(axis)
-        self._point.value[:] = point
-        compat.interpolate_expression(self._rotation, self._rotation_expr)
-        rotation = np.zeros_like(self.state.x.array)
-        if self._rotation_map is None:
-            rotation[:] = self._rotation.x.array
-        else:
-            rotation[np.asarray(self._rotation_map)] = self._rotation.x.array
-        v_edge, v_layer = np.zeros_like(rotation), np.zeros_like(rotation)
-        v_edge[edge_dofs], v_layer[layer_dofs] = rotation[edge_dofs], rotation[layer_dofs]
-        compat.assemble_vector_into(self.b, self.residual_forms)
-        owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
-        moment = compat.owned_dot(self.mesh.comm, self.b.array_r, v_edge, owned)
-        if support is not None:
-            nitsche = compat.create_vector(support)
-            compat.assemble_vector_into(nitsche, [support])
-            moment -= compat.owned_dot(self.mesh.comm, nitsche.array_r, v_layer, owned)
-            nitsche.destroy()
-        return moment
-
-
-class StepFailed(RuntimeError):
-    """Newton did not converge and step cutting ran out of tries."""
-
-
-class LoadStepper:
-    """Newton (PETSc SNES) along the load path ``t: 0 -> 1``.
-
-    ``steps`` equal steps are tried; a diverged step is retried with half the
-    increment, at most ``max_cuts`` times in a row and never below
-    ``1/steps / 2^max_cuts``, and the increment doubles
-    again (up to ``1/steps``) after a step that took at most ``easy_iterations``.
-    Each step starts from the tangent predictor (the linearised response to
-    the load and boundary-value increment, solved at the last converged state)
-    or from the secant extrapolation of the last two states, whichever has the
-    smaller residual.  Setting only the new boundary values and starting from
-    the last state would strain the first cell layer by the whole increment; on
-    fine meshes that start can fold the sheet over (a spurious but stable
-    equilibrium, since ``J`` is orientation-blind).  ``linear=True`` solves the
-    geometrically linear problem: the tangent predictor from the reference
-    state to ``t = 1`` is the answer (one linear solve, no Newton).
-    ``linear_solver`` names one of :data:`LINEAR_SOLVERS`; ``options`` are PETSc
-    options over :data:`SNES_OPTIONS` and it, passed through under the prefix
-    ``fibershell_<id>_``.
-    """
-
-    def __init__(self, problem: ShellProblem, steps=1, max_cuts=6, options=None, log=print,
-                 easy_iterations=5, linear_solver="direct", linear=False):
-        self.problem, self.steps, self.max_cuts, self.log = problem, steps, max_cuts, log
-        self.linear = linear
-        self.easy_iterations = easy_iterations
-        self.min_step = 1.0 / steps / 2 ** max_cuts
-        comm = problem.mesh.comm
-        self.snes = PETSc.SNES().create(comm)
-        prefix = f"fibershell_{id(self)}_"
-        self.snes.setOptionsPrefix(prefix)
-        opts = PETSc.Options()
-        self._options = [prefix + key for key in {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})}]
-        for key, value in {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})}.items():
-            opts[prefix + key] = value
-        self.snes.setFromOptions()
-        self.iterative = self.snes.getKSP().getType() != PETSc.KSP.Type.PREONLY
-        self.snes.setFunction(problem._F, problem.b)
-        self.snes.setJacobian(problem._J, problem.A)
-        self.x = compat.petsc_vector(problem.state).copy()
-        self.history = []   # one dict per converged step
-
-    def close(self):
-        """Remove this stepper's PETSc options and destroy its SNES.  The options
-        table is global and holds 512 entries: left behind, the options of
-        finished runs fill it, and a later stepper whose ``id`` Python reuses
-        would inherit them."""
-        opts = PETSc.Options()
-        for key in self._options:
-            opts.delValue(key)
-        self._options = []
-        self.snes.destroy()
-
-    def _residual_norm(self, t, state) -> float:
-        """|F| at load ``t`` and ``state`` (boundary values imposed)."""
-        p = self.problem
-        p.t.value = t
-        p.update_boundary_values()
-        trial = state.copy()
-        compat.set_bc_values(trial, p.bcs)
-        p._F(self.snes, trial, p.b)
-        norm = p.b.norm()
-        trial.destroy()
-        return norm
-
-    def _tangent_guess(self, t_saved, t, saved, guess):
-        """``guess = saved + dx`` with ``K dx = -F(saved; t) - K (g(t) - saved)`` and the
-        tangent ``K`` at the converged state ``saved`` and its load ``t_saved``."""
-        p = self.problem
-        p.t.value = t_saved
-        # a copied PETSc vector holds its owned entries only: the lifting reads ghosts too
-        saved.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-        compat.assign_vector(p.state, saved)
-        start = time.perf_counter()
-        compat.assemble_matrix_into(p.A, p.jacobian_forms, p.bcs)
-        p.t.value = t
-        p.update_boundary_values()
-        compat.assemble_predictor_rhs(p.b, p.residual_forms, p.jacobian_forms, p.bcs, saved)
-        p.timings.assembly += time.perf_counter() - start
-        start = time.perf_counter()
-        ksp = self.snes.getKSP()
-        ksp.setOperators(p.A)
-        ksp.solve(p.b, guess)
-        p.timings.solve += time.perf_counter() - start
-        guess.axpy(1.0, saved)
-        guess.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
-
-    def _solve_at(self, t, guess) -> tuple[bool, int, int]:
-        """Newton at load ``t`` from ``guess``: (converged, Newton iterations, Krylov iterations)."""
-        p = self.problem
-        p.t.value = t
-        p.update_boundary_values()
-        guess.copy(self.x)
-        compat.set_bc_values(self.x, p.bcs)
-        start, assembly_before = time.perf_counter(), p.timings.assembly
-        self.snes.solve(None, self.x)
-        # the linear solves: SNES time less the assembly done in its callbacks
-        p.timings.solve += time.perf_counter() - start - (p.timings.assembly - assembly_before)
-        reason, its = self.snes.getConvergedReason(), self.snes.getIterationNumber()
-        finite = np.isfinite(self.snes.getFunctionNorm())
-        ok = reason > 0 and finite
-        if ok:
-            compat.assign_vector(p.state, self.x)
-        return ok, its, self.snes.getLinearSolveIterations()
-
-    def run(self, on_step=None):
-        """Walk the load path; ``on_step(t)`` is called after every converged step.
-
-        Raises :class:`StepFailed` (the last converged state stays in ``u``)."""
-        p = self.problem
-        t, dt, cuts = 0.0, 1.0 / self.steps, 0
-        saved = compat.petsc_vector(p.state).copy()
-        previous, t_previous = None, None     # the converged state before `saved`
-        guess = saved.duplicate()
-        while t < 1.0 - 1e-12:
-            target = min(1.0, t + dt)
-            # Predictors: the tangent one, and the secant extrapolation of the last two
-            # converged states, or the last state itself (large rotations: a straight
-            # extrapolation of u leaves the circle); the one closest to equilibrium wins.
-            self._tangent_guess(t, target, saved, guess)
-            if self.linear:
-                compat.assign_vector(p.state, guess)
-                self.history.append({"t": 1.0, "newton_iterations": 1, "linear_iterations":
-                                     self.snes.getKSP().getIterationNumber()})
-                self.log("  geometrically linear: one linear solve from the reference state")
-                if on_step is not None:
-                    on_step(1.0)
-                break
-            if previous is not None:
-                secant = saved.copy()
-                secant.axpy((target - t) / (t - t_previous), saved - previous)
-                candidates = [guess.copy(), saved.copy(), secant]
-                norms = [self._residual_norm(target, c) for c in candidates]
-                candidates[int(np.argmin(norms))].copy(guess)
-                for c in candidates:
-                    c.destroy()
-            ok, its, linear_its = self._solve_at(target, guess)
-            if not ok:
-                compat.assign_vector(p.state, saved)   # the SNES callbacks wrote their iterates into it
-                p.t.value = t
-                cuts += 1
-                # Bounded both ways: at most max_cuts halvings in a row, and never a
-                # step below 1/steps / 2^max_cuts (tiny steps that "converge" at once
-                # would otherwise let the cutting run on without end).
-                if cuts > self.max_cuts or 0.5 * dt < self.min_step:
-                    raise StepFailed(f"Newton diverged at t = {target:.6g} after {cuts - 1} step cuts "
-                                     f"(step {dt:.3g}, smallest allowed {self.min_step:.3g}; last converged "
-                                     f"t = {t:.6g}, SNES reason {self.snes.getConvergedReason()})")
-                dt *= 0.5
-                self.log(f"  step to t = {target:.6g} diverged ({its} its): cutting to dt = {dt:.4g}")
-                continue
-            if previous is None:
-                previous = saved.duplicate()
-            saved.copy(previous)
-            t_previous, t, cuts = t, target, 0
-            if its <= self.easy_iterations:     # grow a cut step back towards 1/steps
-                dt = min(2 * dt, 1.0 / self.steps)
-            compat.petsc_vector(p.state).copy(saved)
-            self.history.append({"t": t, "newton_iterations": its, "linear_iterations": linear_its})
-            krylov = f"{linear_its} Krylov iterations, " if self.iterative else ""
-            self.log(f"  t = {t:.6g}: converged in {its} Newton iterations "
-                     f"({krylov}|F| = {self.snes.getFunctionNorm():.2e})")
-            if on_step is not None:
-                on_step(t)
-        p.t.value = 1.0
-        return self.history

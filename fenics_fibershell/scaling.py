@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -60,28 +59,23 @@ SERIES = [Series("serial, MUMPS", 1, "direct"),
           Series("serial, MUMPS, default BLAS threads", 1, "direct", None, largest=128)]
 
 
-def scene_text(cells: int, linear_solver: str) -> str:
+def overrides(cells: int, linear_solver: str) -> dict:
     """The Scordelis–Lo scene on ``cells x cells`` with ``linear_solver``."""
-    text = (verify.BENCHMARKS / SCENE).read_text()
-    text, n = re.subn(r"^cells = \[8, 8\]$", f"cells = [{cells}, {cells}]", text, flags=re.M)
-    text, m = re.subn(r"^linear = true$", f'linear = true\nlinear_solver = "{linear_solver}"', text, flags=re.M)
-    assert n == m == 1, "the scene's mesh or solver line changed"
-    return text
+    return {"geometry.cells": [cells, cells], "solver.linear_solver": linear_solver}
 
 
-def worker(scene_path, json_path, comm=MPI.COMM_WORLD) -> dict:
+def worker(scene_path, json_path, scene_overrides=None, comm=MPI.COMM_WORLD) -> dict:
     """Time two Newton iterations of the scene at ``t = 1`` in this process (every
     rank of ``comm`` takes part) and write them to ``json_path`` (rank 0).
 
-    Each iteration assembles F and J, sets up the scene's linear solver on J and
-    solves ``J dx = F``, ``x -= dx``, as SNES does; the point outputs are read
-    after the first (the geometrically linear solution)."""
-    from petsc4py import PETSc
-    from . import compat
-    from .problem import LINEAR_SOLVERS
+    Each is :func:`solver.newton_iteration` with the scene's linear solver in
+    its production settings; the point outputs are read after the first (from
+    the reference state with zero boundary values: the geometrically linear
+    solution)."""
+    from . import compat, solver
     from .simulation import Simulation, peak_memory_mib
     start = time.perf_counter()
-    scene = load(scene_path)
+    scene = load(scene_path, scene_overrides)
     sim = Simulation(scene, comm, log=lambda m: None)
     p = sim.problem
     p.compile()
@@ -90,33 +84,16 @@ def worker(scene_path, json_path, comm=MPI.COMM_WORLD) -> dict:
     p.update_boundary_values()
     x = compat.petsc_vector(p.state).copy()
     compat.set_bc_values(x, p.bcs)
-    ksp = PETSc.KSP().create(comm)
-    ksp.setOptionsPrefix("fibershell_scale_")
-    options = PETSc.Options()
-    for key, value in LINEAR_SOLVERS[scene["solver"]["linear_solver"]].items():
-        options["fibershell_scale_" + key] = value
-    ksp.setOperators(p.A)
-    ksp.setFromOptions()
-    dx, iterations, outputs = x.duplicate(), [], {}
+    linear = solver.LinearSolver(comm, scene["solver"]["linear_solver"])
+    iterations, outputs = [], {}
     for k in range(2):
-        t0 = time.perf_counter()
-        p._F(None, x, p.b)
-        p._J(None, x, p.A, p.A)
-        t1 = time.perf_counter()
-        ksp.setUp()                  # MUMPS: analysis + factorisation, later numeric factorisation only
-        ksp.solve(p.b, dx)
-        t2 = time.perf_counter()
-        if ksp.getConvergedReason() <= 0:
-            raise RuntimeError(f"linear solve {k + 1} failed (KSP reason {ksp.getConvergedReason()})")
-        x.axpy(-1.0, dx)
-        iterations.append({"assembly_s": comm.allreduce(t1 - t0, op=MPI.MAX),
-                           "solve_s": comm.allreduce(t2 - t1, op=MPI.MAX),
-                           "krylov_iterations": ksp.getIterationNumber()})
+        iterations.append(solver.newton_iteration(p, x, linear))   # MUMPS: analysis in the first only
         if k == 0:
             compat.assign_vector(p.state, x)
             u = p.displacement()
             for r in scene["output"]["point"]:
                 outputs[r["name"]] = float(compat.point_value(u, r["point"])[EDGE_COMPONENTS[r["component"]]])
+    linear.close()
     result = {"dofs": p.num_dofs, "ranks": comm.size, "setup_s": setup_s, "jit_s": p.timings.jit,
               "iterations": iterations, "outputs": outputs, "peak_memory_mib": peak_memory_mib(comm)}
     postprocess.write_json(json_path, result, comm)
@@ -128,9 +105,9 @@ def measure(series: Series, cells: int, workdir: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
     if series.blas_threads is not None:
         env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = str(series.blas_threads)
-    scene, out = workdir / "scene.toml", workdir / "iterations.json"
-    scene.write_text(scene_text(cells, series.linear_solver))
-    command = [sys.executable, "-m", "fenics_fibershell.scaling", str(scene), str(out)]
+    out = workdir / "iterations.json"
+    command = [sys.executable, "-m", "fenics_fibershell.scaling", str(verify.BENCHMARKS / SCENE), str(out),
+               json.dumps(overrides(cells, series.linear_solver))]
     if series.ranks > 1:
         command = [*MPIRUN, str(series.ranks), *command]
     start = time.perf_counter()
@@ -262,4 +239,4 @@ def scale(out: Path, quick=False, log=say, cells=None, series=None) -> dict:
 
 
 if __name__ == "__main__":          # one configuration: python -m fenics_fibershell.scaling SCENE JSON
-    worker(sys.argv[1], sys.argv[2])
+    worker(sys.argv[1], sys.argv[2], json.loads(sys.argv[3]))

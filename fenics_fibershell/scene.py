@@ -15,6 +15,7 @@ See ``docs/scenes.md``.
 from __future__ import annotations
 
 import ast
+import copy
 import difflib
 import math
 import tomllib
@@ -26,7 +27,6 @@ FUNCTIONS = ("sqrt", "sin", "cos", "tan", "exp", "ln", "atan2", "abs")
 COORDINATES = ("x", "y", "t", "r", "phi")
 QUANTITIES = ("H", "kappa", "J", "I1")                        # surface averages
 FIBRE_QUANTITIES = ("lambda", "kappa_n", "kappa_g", "tau_g")  # "lambda[warp]"
-LINEAR_SOLVERS = ("direct", "iterative")      # the keys of problem.LINEAR_SOLVERS
 
 
 class SceneError(ValueError):
@@ -168,57 +168,188 @@ class Expressions:
             values = eval(compile(ast.parse(value, mode="eval"), "<scene>", "eval"), {"__builtins__": {}}, names)
         return np.broadcast_to(np.asarray(values, float), (len(points),))
 
-    def ufl(self, value, xi, t):
-        """UFL expression of ``value`` on the parameter coordinates ``xi`` and load ``t``."""
+    def ufl(self, value, xi, t, constants=None):
+        """UFL expression of ``value`` on the parameter coordinates ``xi`` and load ``t``;
+        ``constants`` (name -> Constant) stand for the parameters, so that their
+        values are not compiled into the forms."""
         import ufl
         if not isinstance(value, str):
             return ufl.as_ufl(float(value))
         names = {"x": xi[0], "y": xi[1], "t": t, "r": ufl.sqrt(xi[0] ** 2 + xi[1] ** 2),
                  "phi": ufl.atan_2(xi[1], xi[0]), "pi": math.pi,
                  "sqrt": ufl.sqrt, "sin": ufl.sin, "cos": ufl.cos, "tan": ufl.tan, "exp": ufl.exp,
-                 "ln": ufl.ln, "atan2": ufl.atan_2, "abs": abs, **self.parameters}
+                 "ln": ufl.ln, "atan2": ufl.atan_2, "abs": abs, **self.parameters, **(constants or {})}
         return eval(compile(ast.parse(value, mode="eval"), "<scene>", "eval"), {"__builtins__": {}}, names)
 
 
 # --- the schema ---------------------------------------------------------------
-ENERGY_TERMS = {
-    "matrix": {"mu": "stiffness", "K": "field", "dilatation": ("quadratic", "none")},
-    "fibre_stretch": {"fibres": "families", "eps_L": "stiffness", "compression": bool},
-    "fibre_angle": {"fibres": "pair", "eps_a": "stiffness"},
-    "fibre_bending": {"fibres": "families", "mode": ("normal", "geodesic", "torsion"),
-                      "measure": ("absolute", "stretch_excluded", "nominal"), "beta": "stiffness"},
-    "director_gradient": {"fibres": "families", "H": "structural_matrix"},
-    "koiter": {"E": "stiffness", "nu": "ratio", "thickness": "length"},
-    "inextensible": {"fibres": "families", "method": ("multiplier", "penalty"), "penalty": "stiffness"},
-}
-ENERGY_DEFAULTS = {"K": 0.0, "dilatation": "quadratic", "compression": True, "measure": "nominal",
-                   "method": "multiplier", "penalty": 0.0}
+# The energy terms and their keys are declared next to their builders
+# (energy.TERMS); the other tables are checked here.
 BOUNDARY_TYPES = ("displacement", "clamped", "symmetry", "traction", "moment")
 
 
-def load_text(text: str, comm=None, stem: str = "scene") -> Scene:
-    """Validate and load scene ``text`` (e.g. a stored scene edited by a script):
-    rank 0 writes it to a temporary file, which every rank then reads."""
-    import tempfile
-    from mpi4py import MPI
-    comm = comm or MPI.COMM_WORLD
-    path = None
-    if comm.rank == 0:
-        with tempfile.NamedTemporaryFile("w", prefix=f"{stem}-", suffix=".toml", delete=False) as handle:
-            handle.write(text)
-        path = handle.name
-    return load(comm.bcast(path, root=0))
-
-
-def load(path) -> Scene:
-    """Read and validate the scene file ``path``."""
+def read(path) -> dict:
+    """The raw TOML tables of scene file ``path`` (not yet validated)."""
     path = Path(path)
     if not path.is_file():
         raise SceneError(path, "", "no such scene file")
     try:
-        raw = tomllib.loads(path.read_text())
+        return tomllib.loads(path.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise SceneError(path, "", f"not valid TOML: {e}") from None
+
+
+def load(path, overrides: dict | None = None) -> Scene:
+    """Read and validate the scene file ``path``.
+
+    ``overrides`` maps dotted keys to new values before validation, e.g.
+    ``{"discretisation.degree": 3, "geometry.cells": [16, 8], "energy[2].beta": 0.0,
+    "boundary[0]": {"edge": "left", "type": "clamped"}}``; a list index one past
+    the end appends.  Errors name ``path`` and the key as for the file itself."""
+    return from_dict(read(path), path, overrides)
+
+
+def from_dict(data: dict, path="<scene>", overrides: dict | None = None) -> Scene:
+    """Validate a scene given as a dict of tables (as TOML would give it).
+    ``path`` names it in errors; files it refers to (``msh:``) are relative to
+    ``path``'s folder.  ``overrides`` as for :func:`load`; ``data`` is not changed."""
+    path = Path(path)
+    raw = copy.deepcopy(data)
+    for key, value in (overrides or {}).items():
+        _set(raw, key, copy.deepcopy(value), path)
+    return _validate(raw, path)
+
+
+def parse_overrides(items) -> dict:
+    """``["discretisation.degree=3", "geometry.cells=[16, 8]"]`` (the command
+    line's ``--set``) as overrides; a value is read as TOML (a bare word that
+    is not TOML is a string)."""
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise SceneError("--set", item, "must be KEY=VALUE, e.g. discretisation.degree=3")
+        try:
+            out[key.strip()] = tomllib.loads(f"v = {text.strip()}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key.strip()] = text.strip()
+    return out
+
+
+def toml_value(value) -> str:
+    """``value`` (number, bool, string, list, table) as TOML text: the inverse of
+    the parsing in :func:`parse_overrides`, for ``--set KEY=VALUE``."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + " }"
+    raise TypeError(f"no TOML form for {value!r}")
+
+
+def _set(tables: dict, dotted: str, value, path):
+    """``tables[a][b][i][c] = value`` for ``dotted = "a.b[i].c"``."""
+    steps = []
+    for part in dotted.split("."):
+        name, *indices = part.replace("]", "").split("[")
+        steps += ([name] if name else []) + [int(i) for i in indices]
+    node = tables
+    for k, (step, following) in enumerate(zip(steps, steps[1:] + [None])):
+        if isinstance(step, int):
+            if not isinstance(node, list) or not 0 <= step <= len(node):
+                raise SceneError(path, dotted, f"override: no entry {step} to replace or append after")
+            if step == len(node):
+                node.append({})
+        elif not isinstance(node, dict):
+            raise SceneError(path, dotted, f"override: {'.'.join(map(str, steps[:k]))} is not a table")
+        if following is None:
+            node[step] = value
+        else:
+            if isinstance(node, dict) and step not in node:
+                node[step] = [] if isinstance(following, int) else {}
+            node = node[step]
+
+
+def stiffness_value(value, parameters: dict) -> float:
+    """The number behind a stiffness key: a number, or the name of a parameter."""
+    return float(parameters[value]) if isinstance(value, str) else float(value)
+
+
+def _energy_entry(path, k, raw_e, expr, families) -> dict:
+    """Validate ``energy[k]`` against the declaration of its term (energy.TERMS)."""
+    from .energy import REQUIRED, TERMS
+    eo: dict = {}
+    e = _Table(path, f"energy[{k}]", raw_e, eo)
+    term = TERMS[e.get("term", str, required=True, choices=tuple(TERMS))]
+    finite, nonneg = _finite(path), _finite(path, nonnegative=True)
+    for key, spec in term.keys.items():
+        name, kind = f"energy[{k}].{key}", spec.kind
+        required, default = spec.default is REQUIRED, None if spec.default is REQUIRED else spec.default
+        if kind in ("stiffness", "length"):
+            value = e.get(key, (int, float, str), required=required, default=default, check=nonneg)
+            if isinstance(value, str):
+                if value not in expr.parameters:
+                    raise SceneError(path, name, f"must be a number or the name of a [parameters] entry, "
+                                     f"got {value!r}")
+                nonneg(name, expr.parameters[value])
+            else:
+                eo[key] = float(value)
+        elif kind == "ratio":
+            e.get(key, (int, float), required=True, check=finite)
+            if not -1.0 < eo[key] < 0.5:
+                raise SceneError(path, name, f"Poisson ratio must lie in (-1, 0.5), got {eo[key]}")
+        elif kind == "field":
+            e.get(key, (int, float, str), default=default)
+            expr.check(name, eo[key], allow=("x", "y", "r", "phi"))
+            if not isinstance(eo[key], str) and eo[key] < 0:
+                raise SceneError(path, name, f"must be >= 0, got {eo[key]}")
+        elif kind in ("families", "pair"):
+            fams = e.get(key, list, required=True)
+            for m_, fam in enumerate(fams):
+                if fam not in families:
+                    raise SceneError(path, f"{name}[{m_}]", f"unknown fibre family {fam!r} "
+                                     f"(families: {', '.join(families) or 'none'})")
+            if kind == "pair" and (len(fams) != 2 or fams[0] == fams[1]):
+                raise SceneError(path, name, "must name two different fibre families")
+            if not fams:
+                raise SceneError(path, name, "must name at least one fibre family")
+        elif kind == "structural_matrix":
+            _structural_matrix(path, name, e.get(key, list, required=True), finite)
+        elif kind is bool:
+            e.get(key, bool, default=default)
+        else:
+            e.get(key, str, default=default, required=required, choices=kind)
+    if term.check is not None:
+        numbers = {key: stiffness_value(v, expr.parameters) if term.keys[key].kind in ("stiffness", "length") else v
+                   for key, v in eo.items() if key in term.keys}
+        problem = term.check(numbers)
+        if problem:
+            raise SceneError(path, f"energy[{k}].{problem[0]}", problem[1])
+    e.finish()
+    return eo
+
+
+def _structural_matrix(path, name, H, finite):
+    if (len(H) != 2 or any(not isinstance(row, list) or len(row) != 2 for row in H)
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for row in H for v in row)):
+        raise SceneError(path, name, "must be a 2x2 matrix of numbers [[H11, H12], [H12, H22]]")
+    for row in H:
+        for col, v in enumerate(row):
+            finite(name, v)
+            row[col] = float(v)
+    if H[0][1] != H[1][0]:
+        raise SceneError(path, name, f"must be symmetric, got H12 = {H[0][1]} and H21 = {H[1][0]}")
+    if H[0][0] < 0 or H[1][1] < 0 or H[0][0] * H[1][1] < H[0][1] ** 2:
+        raise SceneError(path, name, "must be positive semi-definite (an energy that can be negative "
+                         "has no stable equilibrium)")
+
+
+def _validate(raw: dict, path: Path) -> Scene:
     out: dict = {}
     top = _Table(path, "", raw, out)
     top.get("title", str, default=path.stem)
@@ -310,56 +441,7 @@ def load(path) -> Scene:
             raise SceneError(path, key, f"unknown fibre family {value!r} (families: {', '.join(names) or 'none'})")
 
     energies = top.get("energy", list, required=True)
-    out["energy"] = []
-    for k, raw_e in enumerate(energies):
-        eo: dict = {}
-        e = _Table(path, f"energy[{k}]", raw_e, eo)
-        term = e.get("term", str, required=True, choices=tuple(ENERGY_TERMS))
-        for key, spec in ENERGY_TERMS[term].items():
-            name = f"energy[{k}].{key}"
-            required = key not in ENERGY_DEFAULTS
-            if spec == "stiffness" or spec == "length":
-                e.get(key, (int, float), required=required, default=ENERGY_DEFAULTS.get(key), check=nonneg)
-                eo[key] = float(eo[key])
-            elif spec == "ratio":
-                e.get(key, (int, float), required=True, check=finite)
-                if not -1.0 < eo[key] < 0.5:
-                    raise SceneError(path, name, f"Poisson ratio must lie in (-1, 0.5), got {eo[key]}")
-            elif spec == "field":
-                e.get(key, (int, float, str), default=ENERGY_DEFAULTS.get(key))
-                expr.check(name, eo[key], allow=("x", "y", "r", "phi"))
-                if not isinstance(eo[key], str) and eo[key] < 0:
-                    raise SceneError(path, name, f"must be >= 0, got {eo[key]}")
-            elif spec in ("families", "pair"):
-                fams = e.get(key, list, required=True)
-                for m_, fam in enumerate(fams):
-                    family(f"{name}[{m_}]", fam)
-                if spec == "pair" and (len(fams) != 2 or fams[0] == fams[1]):
-                    raise SceneError(path, name, "must name two different fibre families")
-                if not fams:
-                    raise SceneError(path, name, "must name at least one fibre family")
-            elif spec == "structural_matrix":
-                H = e.get(key, list, required=True)
-                if (len(H) != 2 or any(not isinstance(row, list) or len(row) != 2 for row in H)
-                        or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for row in H for v in row)):
-                    raise SceneError(path, name, "must be a 2x2 matrix of numbers [[H11, H12], [H12, H22]]")
-                for row in H:
-                    for col, v in enumerate(row):
-                        finite(name, v)
-                        row[col] = float(v)
-                if H[0][1] != H[1][0]:
-                    raise SceneError(path, name, f"must be symmetric, got H12 = {H[0][1]} and H21 = {H[1][0]}")
-                if H[0][0] < 0 or H[1][1] < 0 or H[0][0] * H[1][1] < H[0][1] ** 2:
-                    raise SceneError(path, name, "must be positive semi-definite (an energy that can be negative "
-                                     "has no stable equilibrium)")
-            elif spec is bool:
-                e.get(key, bool, default=ENERGY_DEFAULTS[key])
-            else:
-                e.get(key, str, default=ENERGY_DEFAULTS.get(key), required=required, choices=spec)
-        if term == "inextensible" and eo["method"] == "penalty" and eo["penalty"] <= 0.0:
-            raise SceneError(path, f"energy[{k}].penalty", "method 'penalty' needs penalty > 0")
-        e.finish()
-        out["energy"].append(eo)
+    out["energy"] = [_energy_entry(path, k, raw_e, expr, names) for k, raw_e in enumerate(energies)]
 
     boundary = top.get("boundary", list, default=[])
     out["boundary"] = []
@@ -409,6 +491,7 @@ def load(path) -> Scene:
     s.get("max_cuts", int, default=6, check=nonneg)
     if s.get("linear", bool, default=False) and s.out["steps"] != 1:
         raise SceneError(path, "solver.linear", "the geometrically linear problem is solved once: set steps = 1")
+    from .solver import LINEAR_SOLVERS
     s.get("linear_solver", str, default="direct", choices=tuple(LINEAR_SOLVERS))
     s.get("stability_check", bool, default=True)
     s.get("options", dict, default={})

@@ -15,9 +15,12 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from . import compat, energy, geometry, postprocess
+from . import compat, geometry, postprocess
 from .kinematics import direction_at_angle
-from .problem import LoadStepper, ShellProblem, StepFailed
+from .problem import ShellProblem
+from .solver import LoadStepper, StepFailed
+from .energy import TERMS
+from .outputs import Outputs
 from .scene import EDGE_COMPONENTS, Expressions, Scene, SceneError
 
 
@@ -47,17 +50,16 @@ def build_mesh(scene: Scene, comm):
     return mesh, tags, {e: names[e] for e in g["edges"]}
 
 
-# The stiffnesses that switch an energy term off when all are the number 0
-# (a term with a zero expression, e.g. "0 * t", is kept).
-STIFFNESS_KEYS = {"matrix": ("mu", "K"), "koiter": ("E",), "fibre_stretch": ("eps_L",),
-                  "fibre_angle": ("eps_a",), "fibre_bending": ("beta",), "director_gradient": ("H",)}
-
-
-def switched_off(entry) -> bool:
-    """True for an energy entry whose stiffnesses are all zero: it is never built."""
+def switched_off(entry, parameters: dict) -> bool:
+    """True for an energy entry whose switching stiffnesses (its declaration's
+    ``switch``) are all zero: it is never built.  A zero expression is kept."""
     def zero(v):
-        return all(zero(x) for x in v) if isinstance(v, list) else isinstance(v, (int, float)) and v == 0
-    keys = STIFFNESS_KEYS.get(entry["term"], ())
+        if isinstance(v, list):
+            return all(zero(x) for x in v)
+        if isinstance(v, str):
+            return v in parameters and parameters[v] == 0
+        return v == 0
+    keys = TERMS[entry["term"]].switch
     return bool(keys) and all(zero(entry[k]) for k in keys)
 
 
@@ -67,15 +69,14 @@ def peak_memory_mib(comm) -> dict:
     return {"max_rank": comm.allreduce(peak, op=MPI.MAX), "total": comm.allreduce(peak, op=MPI.SUM)}
 
 
-def reference_map(scene: Scene, expr: Expressions):
+def reference_map(scene: Scene, expr: Expressions, constants=None):
     g = scene["geometry"]
     if g["map"] == "cylinder":
         return geometry.cylinder(g["radius"])
     if g["map"] == "sphere":
         return geometry.sphere(g["radius"])
     if g["map"] == "linear":
-        rows = [[expr.number(v) for v in row] for row in g["matrix"]]
-        return lambda xi: ufl.as_matrix(rows) * xi
+        return lambda xi: ufl.as_matrix([[expr.ufl(v, xi, None, constants) for v in row] for row in g["matrix"]]) * xi
     return {"plane": geometry.plane, "polar": geometry.polar}[g["map"]]
 
 
@@ -83,6 +84,7 @@ class Simulation:
     """A scene turned into a :class:`ShellProblem` with its outputs."""
 
     def __init__(self, scene: Scene, comm=MPI.COMM_WORLD, log=None):
+        compat.initialise()
         self.scene, self.comm = scene, comm
         self.log = log or (lambda m: _log(comm, m))
         start = time.perf_counter()
@@ -90,29 +92,32 @@ class Simulation:
         mesh_time = time.perf_counter() - start
         d = scene["discretisation"]
         self.expr = Expressions(scene.path, scene["parameters"])
-        # one Lagrange multiplier field per family constrained by `method = "multiplier"`
-        self.multiplier = {name: k for k, name in enumerate(
-            name for e in scene["energy"] if e["term"] == "inextensible" and e["method"] == "multiplier"
-            for name in e["fibres"])}
-        p = self.problem = ShellProblem(self.mesh, self.facet_tags, self.edges, reference_map(scene, self.expr),
+        # the parameters as Constants: changing one never recompiles a form
+        self.parameters = {k: compat.constant(self.mesh, v) for k, v in scene["parameters"].items()}
+        # one Lagrange multiplier field per family of a term that asks for them
+        self.multipliers = {name: k for k, name in enumerate(
+            name for e in scene["energy"] if TERMS[e["term"]].multipliers and not switched_off(e, scene["parameters"])
+            for name in TERMS[e["term"]].multipliers(e))}
+        p = self.problem = ShellProblem(self.mesh, self.facet_tags, self.edges,
+                                        reference_map(scene, self.expr, self.parameters),
                                         degree=d["degree"], quadrature_degree=d["quadrature_degree"],
                                         alpha=d["penalty"], consistent=d["consistent"],
-                                        multipliers=len(self.multiplier))
+                                        multipliers=len(self.multipliers))
         p.timings.mesh = mesh_time
-        self.family = {f["name"]: k for k, f in enumerate(scene["fibres"])}
+        self.family_index = {f["name"]: k for k, f in enumerate(scene["fibres"])}
         self._check_directions()
-        self.kin = p.kinematics([self._direction(f) for f in scene["fibres"]])
+        p.kinematics([self._direction(f) for f in scene["fibres"]])
         self.skipped = []
         for k, entry in enumerate(scene["energy"]):
-            if switched_off(entry):
+            if switched_off(entry, scene["parameters"]):
                 self.skipped.append(f"energy[{k}] ({entry['term']})")
                 continue
-            for effect in self._effects(entry):
+            for effect in TERMS[entry["term"]].build(self, entry):
                 p.add_effect(effect)
         if not p.effects:
             raise SceneError(scene.path, "energy", "every energy term has zero stiffness: nothing to solve")
         self._boundary()
-        self._outputs()
+        self.outputs = Outputs(scene, self.problem, self._quantity)
 
     # -- scene -> model ------------------------------------------------------------
     def value(self, v):
@@ -121,7 +126,7 @@ class Simulation:
         families at different angles) share one compiled kernel."""
         if isinstance(v, (int, float)):
             return compat.constant(self.mesh, float(v))
-        return self.expr.ufl(v, self.problem.xi, self.problem.t)
+        return self.expr.ufl(v, self.problem.xi, self.problem.t, self.parameters)
 
     def _check_directions(self):
         """A fibre direction given by expressions must not vanish (nor be NaN)
@@ -147,27 +152,21 @@ class Simulation:
         from .kinematics import Surface
         return direction_at_angle(Surface(self.problem.X), self.value(f["angle"]) * math.pi / 180)
 
-    def _effects(self, e):
-        kin, fam = self.kin, self.family
-        term, c = e["term"], self.value
-        if term == "matrix":
-            return [energy.matrix(kin, c(e["mu"]), c(e["K"]), e["dilatation"])]
-        if term == "koiter":
-            return [energy.koiter(kin, c(e["E"]), c(e["nu"]), c(e["thickness"]))]
-        if term == "fibre_angle":
-            a, b = e["fibres"]
-            return [energy.fibre_angle(kin, fam[a], fam[b], c(e["eps_a"]), f"{a},{b}")]
-        fibres = [(name, kin.fibres[fam[name]]) for name in e["fibres"]]
-        if term == "fibre_stretch":
-            return [energy.fibre_stretch(f, c(e["eps_L"]), n, e["compression"]) for n, f in fibres]
-        if term == "fibre_bending":
-            return [energy.fibre_bending(f, e["mode"], c(e["beta"]), e["measure"], n) for n, f in fibres]
-        if term == "director_gradient":
-            H = [[c(v) for v in row] for row in e["H"]]
-            return [energy.director_gradient_bending(kin, fam[n], H, n) for n, _ in fibres]
-        if e["method"] == "multiplier":
-            return [energy.inextensibility_multiplier(f, self.problem.q[self.multiplier[n]], n) for n, f in fibres]
-        return [energy.inextensibility_penalty(f, c(e["penalty"]), n) for n, f in fibres]
+    # -- what an energy term's builder sees (energy.declare) ------------------------
+    @property
+    def kin(self):
+        return self.problem.kin
+
+    def family(self, name) -> int:
+        return self.family_index[name]
+
+    def fibres(self, names) -> list:
+        """``[(name, Fibre)]`` of the named families."""
+        return [(n, self.problem.kin.fibres[self.family_index[n]]) for n in names]
+
+    def multiplier(self, name):
+        """The Lagrange-multiplier field of family ``name``."""
+        return self.problem.q[self.multipliers[name]]
 
     def _boundary(self):
         p = self.problem
@@ -188,7 +187,7 @@ class Simulation:
                 p.traction(edge, ufl.as_vector([self.value(v) for v in b["value"]]))
             else:
                 director = (self.kin.current.n if b["director"] == "normal"
-                            else self.kin.fibres[self.family[b["director"]]].c)
+                            else self.kin.fibres[self.family_index[b["director"]]].c)
                 p.edge_moment(edge, self.value(b["M"]), director)
         loads = self.scene["loads"]
         if loads["pressure"] != 0.0:
@@ -205,50 +204,8 @@ class Simulation:
         if name == "shear_angle":
             return kin.shear_angle(0, 1)
         q, fam = name[:-1].split("[")
-        f = kin.fibres[self.family[fam]]
+        f = kin.fibres[self.family_index[fam]]
         return {"lambda": f.lam, "kappa_n": f.kappa_n, "kappa_g": f.kappa_g, "tau_g": f.tau_g}[q]
-
-    def _outputs(self):
-        p, out = self.problem, self.scene["output"]
-        for k, r in enumerate(out["reaction"]):
-            if (r["edge"], EDGE_COMPONENTS[r["component"]]) not in p.reaction_dofs:
-                raise SceneError(self.scene.path, f"output.reaction[{k}]",
-                                 f"component {r['component']} of edge {r['edge']!r} is not prescribed: "
-                                 "reactions exist only where displacements are")
-        constrained = {edge for edge, _ in p.reaction_dofs}
-        for k, r in enumerate(out["reaction_moment"]):
-            if r["edge"] not in constrained:
-                raise SceneError(self.scene.path, f"output.reaction_moment[{k}].edge",
-                                 f"edge {r['edge']!r} has no support (displacement, clamped or symmetry) "
-                                 "whose reaction moment could be read")
-            p.track_reaction_moment(r["edge"])
-        for k, r in enumerate(out["point"]):
-            if compat.point_value(p.displacement(), r["point"]) is None:
-                raise SceneError(self.scene.path, f"output.point[{k}].point", f"{r['point']} is not on the mesh")
-        sqrtA = self.kin.reference.area_ratio
-        self.scalar_forms = {}
-        for r in out["edge_average"]:
-            ds = p.ds(self.edges[r["edge"]])
-            w = p.reference_edge_length()
-            self.scalar_forms[r["name"]] = (p.u[EDGE_COMPONENTS[r["component"]]] * w * ds, w * ds)
-        for a in out["average"]:
-            self.scalar_forms[a["name"]] = (self._quantity(a["quantity"]) * sqrtA * p.dx, sqrtA * p.dx)
-
-    def evaluate_outputs(self) -> dict:
-        """Named outputs at the current state."""
-        values = {}
-        reactions = self.problem.reactions() if self.scene["output"]["reaction"] else {}
-        for r in self.scene["output"]["reaction"]:
-            values[r["name"]] = reactions[(r["edge"], EDGE_COMPONENTS[r["component"]])]
-        for r in self.scene["output"]["reaction_moment"]:
-            values[r["name"]] = self.problem.reaction_moment(r["edge"], r["axis"], r["point"])
-        if self.scene["output"]["point"]:
-            u = self.problem.displacement()
-            for r in self.scene["output"]["point"]:
-                values[r["name"]] = float(compat.point_value(u, r["point"])[EDGE_COMPONENTS[r["component"]]])
-        for name, (num, den) in self.compiled_outputs.items():
-            values[name] = compat.assemble_scalar(num) / compat.assemble_scalar(den)
-        return values
 
     # -- running ---------------------------------------------------------------------
     def run(self, on_step=None):
@@ -261,22 +218,20 @@ class Simulation:
         self.log(f"{self.scene['title']}: {p.num_dofs} dofs, degree {p.degree}, {self.comm.size} rank(s); "
                  f"effects: {', '.join(e.name for e in p.effects)}"
                  + (f"; zero stiffness, not built: {', '.join(self.skipped)}" if self.skipped else ""))
-        p.compile()
-        self.compiled_outputs = {n: (compat.compile_form(a), compat.compile_form(b))
-                                 for n, (a, b) in self.scalar_forms.items()}
+        self.outputs.attach(p.compile(extra=self.outputs.jit_forms()))
         t = p.timings
         self.log(f"  JIT {t.jit:.1f} s: cache fill {t.jit_fill:.1f} s ({len(t.jit_compiled)} effect(s) compiled"
                  f"{' on ' + str(self.comm.size) + ' ranks' if self.comm.size > 1 else ''}), load {t.jit_load:.1f} s; "
                  "per effect: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.jit_per_form.items()))
         self.series = {"t": [0.0]}
-        for name, v in self.evaluate_outputs().items():
+        for name, v in self.outputs.evaluate().items():
             self.series[name] = [v]
         stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=s["options"], log=self.log,
                               linear_solver=s["linear_solver"], linear=s["linear"])
 
         def record(t):
             self.series["t"].append(t)
-            for name, v in self.evaluate_outputs().items():
+            for name, v in self.outputs.evaluate().items():
                 self.series[name].append(v)
             if on_step is not None:
                 on_step(t)
@@ -325,17 +280,17 @@ class Simulation:
         tau^ab, M0^ab, Mbar0_i^ab (per reference area, e:consticomoo)."""
         p, kin = self.problem, self.kin
         scalars = {}
-        for name, k in self.family.items():
+        for name, k in self.family_index.items():
             f = kin.fibres[k]
             scalars.update({f"stretch[{name}]": f.lam, f"kappa_n[{name}]": f.kappa_n,
                             f"kappa_g[{name}]": f.kappa_g, f"tau_g[{name}]": f.tau_g})
-        if len(self.family) >= 2:
+        if len(self.family_index) >= 2:
             scalars["shear_angle"] = kin.shear_angle(0, 1)
         tensors = {"tau": sum(e.tau for e in p.effects)}
         couples = [e.M0 for e in p.effects if e.M0 is not None]
         if couples:
             tensors["M0"] = sum(couples)
-        for name, k in self.family.items():
+        for name, k in self.family_index.items():
             in_plane = [e.Mbar0 for e in p.effects if e.Mbar0 is not None and e.fibre is kin.fibres[k]]
             if in_plane:
                 tensors[f"Mbar0[{name}]"] = sum(in_plane)
@@ -378,10 +333,11 @@ def plot_load_curves(result, path):
     plt.close(fig)
 
 
-def run_scene(path, out, comm=MPI.COMM_WORLD, log=None) -> dict:
-    """Load, run and write a scene; raises SceneError before anything is written."""
+def run_scene(path, out, comm=MPI.COMM_WORLD, log=None, overrides=None) -> dict:
+    """Load (with ``overrides``, see :func:`scene.load`), run and write a scene;
+    raises SceneError before anything is written."""
     from .scene import load
-    scene = load(path)
+    scene = load(path, overrides)
     sim = Simulation(scene, comm, log)
     result = sim.run()
     with postprocess.atomic_directory(out, comm) as staging:

@@ -24,6 +24,8 @@ from dataclasses import asdict, dataclass
 
 from petsc4py import PETSc
 
+from .solver import clear_options, set_options
+
 # MUMPS LDL^T of a symmetric indefinite matrix.  ICNTL(13) = 1 keeps the root
 # front off ScaLAPACK, which would not count its negative pivots in parallel;
 # ICNTL(24) = 1 detects null pivots (a singular tangent: a bifurcation or an
@@ -77,15 +79,12 @@ def tangent_inertia(K, expected_negative: int, comm) -> Inertia:
     ksp = PETSc.KSP().create(comm)
     prefix = f"fibershell_inertia_{id(ksp)}_"
     ksp.setOptionsPrefix(prefix)
-    opts = PETSc.Options()
-    for key, value in _FACTOR_OPTIONS.items():
-        opts[prefix + key] = value
+    keys = set_options(prefix, _FACTOR_OPTIONS)
     ksp.setOperators(S)
     ksp.setFromOptions()
     ksp.setUp()
     negative, zero, positive = ksp.getPC().getFactorMatrix().getInertia()
-    for key in _FACTOR_OPTIONS:
-        del opts[prefix + key]
+    clear_options(keys)
     ksp.destroy(), S.destroy(), Kt.destroy()
     return Inertia(int(negative), int(zero), int(positive), expected_negative, time.perf_counter() - start)
 

@@ -2,8 +2,11 @@
 theory's analytic solutions (with ``shared/theory/ERRATA.md`` applied).
 
 Each case runs its scene in-process and compares named outputs along the
-load path with reference values derived here from the energy.  A case passes
-when the largest relative error over the path is within its tolerance.
+load path with reference values derived here from the energy.  The error of
+an output at a step is ``|computed - reference|`` divided by the largest
+``|reference|`` of that output over the path (so outputs that pass through 0
+are measured against their size); a case passes when the run ends ``ok`` and
+the largest such error over all outputs and steps is within its tolerance.
 """
 from __future__ import annotations
 
@@ -197,7 +200,9 @@ def anticlastic_reference(scene, t):
 
 
 def scordelis_lo_reference(scene, t):
-    """Converged Kirchhoff-Love value 0.3006 (downwards), geometrically linear."""
+    """The published Kirchhoff-Love value 0.3006 (downwards), geometrically linear:
+    an independent reference with four digits.  (bench.py's 0.3005925 is this
+    code's own P4 result, used only to measure errors below 1e-4.)"""
     return {"w_free_edge": -0.3006 * t}
 
 
@@ -240,6 +245,7 @@ class Case:
     reference: Callable
     rtol: float
     note: str = ""
+    overrides: dict | None = None      # scene overrides (scene.load), e.g. for a variant in a test
 
 
 CASES = [
@@ -276,9 +282,10 @@ CASES = [
 
 
 def check_case(case: Case, comm=MPI.COMM_WORLD, log=lambda m: None):
-    """Run one case; returns a row dict with the worst relative error."""
+    """Run one case; returns a row dict with the worst error (module docstring).
+    A run that fails before its first converged step is a failed row."""
     start = time.perf_counter()
-    scene = load(BENCHMARKS / case.scene)
+    scene = load(BENCHMARKS / case.scene, case.overrides)
     sim = Simulation(scene, comm, log)
     result = sim.run()
     series = result["series"]
@@ -293,6 +300,8 @@ def check_case(case: Case, comm=MPI.COMM_WORLD, log=lambda m: None):
             err = abs(computed - expected) / scale[name]
             if err >= worst:
                 worst, worst_row = err, (name, t, computed, expected)
+    if worst_row is None:                       # no converged step to compare
+        worst, worst_row = math.inf, ("-", 0.0, math.nan, math.nan)
     return {"case": case.name, "note": case.note, "status": result["status"],
             "quantity": worst_row[0], "t": worst_row[1], "computed": worst_row[2], "reference": worst_row[3],
             "rel_error": worst, "rtol": case.rtol, "dofs": result["dofs"], "ranks": comm.size,

@@ -4,7 +4,10 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
+from fenics_fibershell import compat
+
 logging.getLogger().setLevel(logging.WARNING)   # cffi build chatter at JIT time
+compat.initialise()
 
 
 def pytest_collection_modifyitems(config, items):

@@ -36,7 +36,8 @@ def test_scordelis_lo_converges_at_the_rates_of_the_theory(study):
     """Geometrically linear Koiter shell, free-edge deflection against the converged
     0.3005925 on 4x4, 8x8, 16x16 quarters.  Consistent C0-IP: the expected order
     of a smooth functional is k for the incomplete (IIPG) variant (k + 1 for the
-    symmetric one); measured 2026-12-13: P2 2.27, 2.18 and P3 4.50, 2.88.  The
+    symmetric one); the P2 orders must lie in [1.6, 3.4] and the P3 ones in
+    [2.5, 4.4] (docs/accuracy.md has the measured ones).  The
     penalty-only baseline is inconsistent: its error stalls (measured P2 3.79,
     -0.66; P3 -0.15, 0.04), the last order must stay below 0.5."""
     _, doc = study

@@ -6,7 +6,7 @@ import pytest
 from mpi4py import MPI
 
 from fenics_fibershell import verify
-from fenics_fibershell.scene import load
+from fenics_fibershell.scene import load, read
 from fenics_fibershell.simulation import Simulation
 from scenes import variant as scene_variant
 
@@ -25,9 +25,7 @@ def test_pure_bending_converges_at_second_order_with_p2(tmp_path):
     (measured 1.8 for 8x4 -> 16x8; the IIPG variant's L2 order for P2 is 2)."""
     errors = []
     for n in (4, 8):
-        path = scene_variant(tmp_path, "pure_bending.toml", **{r"^cells = .*$": f"cells = [{2 * n}, {n}]",
-                                                               r"^degree = 3$": "degree = 2"})
-        scene = load(path)
+        scene = scene_variant("pure_bending.toml", {"geometry.cells": [2 * n, n], "discretisation.degree": 2})
         result = Simulation(scene, comm).run()
         H = result["series"]["H"][-1]
         exact = verify.pure_bending_reference(scene, 1.0)["H"]
@@ -48,13 +46,13 @@ def centre_deflection(sim):
     return next(v[0] for v in values if v)
 
 
-@pytest.mark.parametrize("load_line", ['pressure = "q*t"', 'body_force = [0.0, 0.0, "q*t"]'])
-def test_clamped_plate_under_pressure_and_body_force(tmp_path, load_line):
+@pytest.mark.parametrize("loads", [{}, {"loads.pressure": 0.0, "loads.body_force": [0.0, 0.0, "q*t"]}],
+                         ids=["pressure", "body_force"])
+def test_clamped_plate_under_pressure_and_body_force(loads):
     """Koiter energy, clamped (Nitsche) edges, follower pressure and dead body
     force against w = 0.00126532 q a^4 / D; measured 0.64% low on 8x8 P3
     (7.5% on 4x4, 0.04% on 16x16: order about 3.5)."""
-    path = scene_variant(tmp_path, "clamped_plate.toml", **{r'^pressure = "q\*t"$': load_line})
-    scene = load(path)
+    scene = scene_variant("clamped_plate.toml", loads)
     sim = Simulation(scene, comm)
     assert sim.run()["status"] == "ok"
     D = 1.0 * 0.01 ** 3 / (12 * (1 - 0.3 ** 2))
@@ -62,19 +60,20 @@ def test_clamped_plate_under_pressure_and_body_force(tmp_path, load_line):
     assert abs(centre_deflection(sim) - exact) / exact < 0.01
 
 
-def test_dead_edge_traction_reproduces_the_biaxial_state(tmp_path):
+def test_dead_edge_traction_reproduces_the_biaxial_state():
     """The biaxial scene with the right edge loaded by the dead traction F1/H
     (per reference length) instead of its displacement ends in the same state."""
     scene = load(verify.BENCHMARKS / "biaxial.toml")
     p = scene["parameters"]
     F1 = verify.biaxial_reference(scene, 1.0)["F1"]
-    path = scene_variant(tmp_path, "biaxial.toml", **{
-        r'^edge = "right"\ntype = "displacement"\ncomponents = \{ x = "\(lam_l - 1\) \* L \* t" \}$':
-            f'edge = "right"\ntype = "traction"\nvalue = ["{F1 / p["H"]!r}*t", 0.0, 0.0]',
-        r'^name = "F1"\nedge = "right"\ncomponent = "x"$': 'name = "F1"\nedge = "left"\ncomponent = "x"',
-        r'^\[\[output.reaction\]\]\nname = "F2"': '[[output.edge_average]]\nname = "right_ux"\nedge = "right"\n'
-                                                  'component = "x"\n\n[[output.reaction]]\nname = "F2"'})
-    result = Simulation(load(path), comm).run()
+    raw = read(verify.BENCHMARKS / "biaxial.toml")
+    right = next(k for k, b in enumerate(raw["boundary"]) if b["edge"] == "right")
+    F1_output = next(k for k, r in enumerate(raw["output"]["reaction"]) if r["name"] == "F1")
+    scene = scene_variant("biaxial.toml", {
+        f"boundary[{right}]": {"edge": "right", "type": "traction", "value": [f"{F1 / p['H']!r}*t", 0.0, 0.0]},
+        f"output.reaction[{F1_output}].edge": "left",
+        "output.edge_average": [{"name": "right_ux", "edge": "right", "component": "x"}]})
+    result = Simulation(scene, comm).run()
     assert result["status"] == "ok"
     assert abs(result["outputs"]["right_ux"] - (p["lam_l"] - 1) * p["L"]) < 1e-9
     assert abs(result["outputs"]["F1"] + F1) / F1 < 1e-9          # the left edge holds it back
@@ -87,8 +86,8 @@ def test_inplane_bending_strip_matches_the_beam_limit():
     second-gradient boundary layers the beam lacks)."""
     scene = load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml")
     result = Simulation(scene, comm).run()
-    p, mu, beta = scene["parameters"], 1.0, 1e-3
-    EI = 2 * mu * p["W"] ** 3 / 12 + beta * p["W"]
+    p = scene["parameters"]
+    EI = 2 * p["mu"] * p["W"] ** 3 / 12 + p["beta_g"] * p["W"]
     beam = p["M"] * p["W"] * p["Lx"] ** 2 / (2 * EI)
     assert result["status"] == "ok"
     assert abs(result["outputs"]["tip_uy"] / beam - 1) < 0.01
@@ -100,19 +99,22 @@ def test_inplane_bending_strip_matches_the_beam_limit():
     assert max(abs(ui - ti * u[-1]) for ti, ui in zip(t, u)) < 1e-4 * abs(u[-1])
 
 
-def test_director_gradient_route_reproduces_nominal_inplane_bending(tmp_path):
+def test_director_gradient_route_reproduces_nominal_inplane_bending():
     """W(a, b, bbar) with H = [[beta_g, 0], [0, 0]] (e:WEKoo) is the nominal
     beta_g/2 K_g^2 of the route W(a, b, kappa_g) (e:WEKo): the strip ends in the
     same state; H_22 (splay across the fibres) leaves a beam-like strip almost alone."""
+    strip = read(verify.BENCHMARKS.parent / "inplane_bending_strip.toml")
+    bending = next(k for k, e in enumerate(strip["energy"]) if e["term"] == "fibre_bending")
+    beta_g = strip["parameters"]["beta_g"]
+
     def tip(H):
-        path = scene_variant(tmp_path, "../inplane_bending_strip.toml", **{
-            r'^term = "fibre_bending"\nfibres = \["warp"\]\nmode = "geodesic"\nbeta = 1e-3$':
-                f'term = "director_gradient"\nfibres = ["warp"]\nH = {H}'})
-        result = Simulation(load(path), comm, log=lambda m: None).run()
+        scene = scene_variant("../inplane_bending_strip.toml", {
+            f"energy[{bending}]": {"term": "director_gradient", "fibres": ["warp"], "H": H}})
+        result = Simulation(scene, comm, log=lambda m: None).run()
         assert result["status"] == "ok"
         return result["outputs"]["tip_uy"]
     reference = Simulation(load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml"), comm,
                            log=lambda m: None).run()["outputs"]["tip_uy"]
-    assert abs(tip("[[1e-3, 0.0], [0.0, 0.0]]") / reference - 1) < 1e-9
-    with_splay = tip("[[1e-3, 0.0], [0.0, 1e-3]]")
+    assert abs(tip([[beta_g, 0.0], [0.0, 0.0]]) / reference - 1) < 1e-9
+    with_splay = tip([[beta_g, 0.0], [0.0, beta_g]])
     assert 0 < 1 - with_splay / reference < 0.02

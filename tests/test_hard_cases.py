@@ -10,23 +10,18 @@ from mpi4py import MPI
 from fenics_fibershell import verify
 from fenics_fibershell.scene import load
 from fenics_fibershell.simulation import Simulation
-from scenes import variant as scene_variant
+from scenes import variant
 
 comm = MPI.COMM_WORLD
 quiet = dict(log=lambda m: None)
 
 
-def variant(tmp_path, name, **replacements):
-    return load(scene_variant(tmp_path, name, **replacements))
-
-
 @pytest.mark.parametrize("ratio", [1e2, 1e4, 1e6])
 def test_stiff_fibres_converge_to_the_exact_biaxial_forces(tmp_path, ratio):
-    """eps_L / mu up to 1e6: Newton converges at every step and the reactions
-    still match (e:eg4_sol) to 1e-7 (the secant predictor is exact here, so
-    measured: 5 iterations for the first step, then 1-2, at every ratio;
-    largest error 1.5e-10, 2.0e-10, 2.1e-10)."""
-    scene = variant(tmp_path, "biaxial.toml", **{r"^eps_L = 10.0$": f"eps_L = {ratio!r}"})
+    """eps_L / mu up to 1e6: Newton converges at every step in at most 8
+    iterations and the reactions still match (e:eg4_sol) to 1e-7 (the
+    homogeneous state is nearly exact from the tangent predictor)."""
+    scene = variant("biaxial.toml", {"energy[1].eps_L": ratio})
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok" and max(result["newton_iterations"]) <= 8
     for k, t in enumerate(result["series"]["t"][1:], start=1):
@@ -42,15 +37,11 @@ def test_fibres_switched_off_in_compression(tmp_path, compression):
     Lambda = 1, crossed at the first step).  Reactions from the energy:
     F1 = H [mu (l - 1/l) + eps_L/2 (l^2 - 1) l], F2 = L [mu (h - 1/h) + c eps_L/2 (h^2 - 1) h],
     c = 1 with compression, 0 without."""
-    scene = variant(tmp_path, "biaxial.toml", **{
-        r'^direction = \["L", "H"\]$': "direction = [1.0, 0.0]",
-        r'^direction = \["L", "-H"\]$': "direction = [0.0, 1.0]",
-        r"^lam_h = 1.1$": "lam_h = 0.9",
-        r'^fibres = \["warp", "weft"\]\neps_L = 10.0$':
-            f'fibres = ["warp", "weft"]\neps_L = 10.0\ncompression = {str(compression).lower()}'})
+    scene = variant("biaxial.toml", {"fibres[0].direction": [1.0, 0.0], "fibres[1].direction": [0.0, 1.0],
+                                     "parameters.lam_h": 0.9, "energy[1].compression": compression})
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok"
-    p, mu, eps_L = scene["parameters"], 1.0, 10.0
+    p, mu, eps_L = scene["parameters"], scene["energy"][0]["mu"], scene["energy"][1]["eps_L"]
     for k, t in enumerate(result["series"]["t"][1:], start=1):
         l, h = 1 + (p["lam_l"] - 1) * t, 1 + (p["lam_h"] - 1) * t
         F1 = p["H"] * (mu * (l - 1 / l) + eps_L / 2 * (l * l - 1) * l)
@@ -77,7 +68,7 @@ def test_cantilever_rolls_into_a_full_circle_in_eight_steps():
 def test_one_step_too_large_is_recovered_by_step_cutting(tmp_path):
     """The full circle asked for in one step: Newton diverges, the step is halved
     and the run ends at the same state, within 5e-3 of the exact Koiter tip."""
-    scene = variant(tmp_path, "cantilever_roll.toml", **{r"^steps = 8$": "steps = 1"})
+    scene = variant("cantilever_roll.toml", {"solver.steps": 1})
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok" and len(result["steps"]) > 1
     exact = verify.cantilever_roll_reference(scene, 1.0)
@@ -91,7 +82,7 @@ def test_step_cutting_stays_bounded_when_tiny_steps_converge(tmp_path):
     once reset the cut counter so that the step shrank to 1e-17 and the stepper
     divided by zero; the smallest step is now 1/steps / 2^max_cuts, so the run
     must fail cleanly, past t = 0.3 (last converged t = 0.3906)."""
-    scene = load(scene_variant(tmp_path, "../inplane_bending_strip.toml", **{r"^M = 1e-5 .*$": "M = 0.05"}))
+    scene = variant("../inplane_bending_strip.toml", {"parameters.M": 0.05})
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "failed" and "step cuts" in result["message"]
     assert 0.3 < result["series"]["t"][-1] < 1.0
@@ -102,7 +93,7 @@ def test_pure_bending_close_to_the_limit_moment(tmp_path):
     is near its fold at 1/sqrt(2), where d lam_l / d M is unbounded.  Newton
     converges with step cutting; the mesh error is amplified (measured H 4.8e-4,
     lam_l 1.5e-4, against 4.4e-6 at M^2 = 0.36 mu beta / 4)."""
-    scene = variant(tmp_path, "pure_bending.toml", **{r"^M_max = 0.3$": "M_max = 0.499"})
+    scene = variant("pure_bending.toml", {"parameters.M_max": 0.499})
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok"
     ref = verify.pure_bending_reference(scene, 1.0)
@@ -131,8 +122,8 @@ def test_bias_extension_converges_at_every_step_without_nan(bias_runs, beta_g):
     for cells in (8, 12):
         r = runs[(beta_g, cells)]
         assert r["status"] == "ok" and r["finite"], (beta_g, cells)
-        assert abs(r["d"][-1] - 0.28) < 1e-12
-        assert all(np.isfinite(r["force"])) and r["force"][-1] > 0
+        # the angle energy stiffens with the shear: the force grows along the whole path
+        assert all(np.isfinite(r["force"])) and np.all(np.diff(r["force"]) > 0), r["force"]
         if beta_g == 0.0:                       # not a single failed Newton attempt
             assert len(r["steps"]) == 16, r["steps"]
 

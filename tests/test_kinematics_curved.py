@@ -237,6 +237,10 @@ def test_curved_reference_against_finite_differences(curved_mesh, check):
     ref = fd_model().quantities(xi)
     for name, expected in ref.items():
         check(f"{name} vs finite differences", v[name], expected, rtol=FD_RTOL)
+    # (e:binplane) with the covariant derivative of c taken from the differences alone
+    c_semi = ref["c_semicolon"]
+    check("bbar_ab = -sym(c_a;b) (e:binplane)", v["bbar_ab"], -0.5 * (c_semi + c_semi.transpose(0, 2, 1)),
+          rtol=FD_RTOL)
     # The reference configuration of the same fibre: Bbar, kappa_g^0, c0.
     fd = fd_model()
     ref0 = FD(fd.X_of, fd.direction_of, fd.X_of).quantities(xi)
@@ -318,8 +322,6 @@ def test_identities(curved_mesh, check):
     check("c . n = 0", v["c.n"], 0.0, scale=1.0)
     check("kappa_g = kappa_g^Gamma + kappa_g^L (e:kgok)", v["kg"], v["kgG"] + v["kgL"])
     check("kappa_g = c . l_,s (e:kgdefinitionnew)", v["kg"], v["kg_def"])
-    check("bbar_ab = -sym(c_a;b) (e:binplane)", v["bbar"],
-          -0.5 * (v["c_semi"] + v["c_semi"].transpose(0, 2, 1)))
     assert postprocess.global_max(comm, np.abs(v["kgG"])) > 1e-2 and postprocess.global_max(comm, np.abs(v["kgL"])) > 1e-2
 
 
@@ -330,3 +332,23 @@ def test_a_broken_term_is_detected(curved_mesh, monkeypatch):
     xi, v = postprocess.evaluate(curved_mesh, {"bbar_ab": curved_setup(curved_mesh).fibres[0].bbar_ab})
     from conftest import max_rel_error
     assert max_rel_error(v["bbar_ab"], fd_model().quantities(xi)["bbar_ab"]) > 100 * FD_RTOL
+
+
+def test_sphere_map_has_the_sphere_metric_and_curvature(check):
+    """geometry.sphere(R), xi = (phi, theta): A_ab = R^2 diag(cos^2 theta, 1),
+    B_ab = -R diag(cos^2 theta, 1) with the outward normal N = X/R, so
+    H = -1/R and the Gaussian curvature 1/R^2."""
+    R = 2.5
+    mesh = geometry.rectangle(comm, (0.0, -0.6), (1.0, 0.6), (3, 4))
+    xi_ufl = ufl.SpatialCoordinate(mesh)
+    X = geometry.sphere(R)(xi_ufl)
+    surface = kinematics.Surface(X)
+    xi, v = postprocess.evaluate(mesh, {"A": surface.a_ab, "B": surface.b_ab, "N": surface.n, "X": X,
+                                        "H": surface.H, "K": surface.kappa})
+    c2 = np.cos(xi[:, 1]) ** 2
+    zero = np.zeros_like(c2)
+    check("A_ab", v["A"], R ** 2 * np.stack([np.stack([c2, zero], -1), np.stack([zero, 1 + zero], -1)], -2))
+    check("B_ab", v["B"], -R * np.stack([np.stack([c2, zero], -1), np.stack([zero, 1 + zero], -1)], -2))
+    check("N = X / R", v["N"], v["X"] / R)
+    check("H = -1/R", v["H"], -1 / R)
+    check("kappa = 1/R^2", v["K"], 1 / R ** 2)

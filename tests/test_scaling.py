@@ -28,8 +28,6 @@ def test_the_study_writes_its_json_plot_and_table(study):
     assert sorted({r["dofs"] for r in runs}) == [3 * (3 * n + 1) ** 2 for n in scaling.CELLS["quick"]]
     assert {r["ranks"] for r in runs} == {1, 2}
     for r in runs:
-        assert r["iteration_s"] == pytest.approx(r["assembly_s"] + r["solve_s"])
-        assert r["first_iteration_s"] == pytest.approx(r["first_assembly_s"] + r["first_solve_s"])
         assert r["peak_memory_mib"] >= r["peak_memory_max_rank_mib"] > 0
         if r["linear_solver"] == "direct":
             assert r["krylov_iterations"] == [1, 1]

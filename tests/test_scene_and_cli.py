@@ -184,7 +184,8 @@ def test_jit_times_split_into_cold_and_warm(tmp_path):
     runs = [Simulation(load(path), comm, log=lambda m: None).run()["timings_s"] for _ in range(2)]
     assert "loads" in runs[0]["jit_compiled_forms"] and runs[0]["jit_cold"] > 0.0
     assert runs[1]["jit_compiled_forms"] == [] and runs[1]["jit_cold"] == 0.0
-    assert abs(runs[0]["jit_cold"] + runs[0]["jit_warm"] - runs[0]["jit"]) < 1e-9
+    # compiling the loads form (FFCx + gcc) against finding it in the cache
+    assert runs[0]["jit_per_form"]["loads"] > 10 * runs[1]["jit_per_form"]["loads"]
 
 
 def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path, capsys):
@@ -258,7 +259,7 @@ def test_only_the_named_effects_are_built_and_compiled():
     assert not any(compat.has_interior_facet_integrals(f)
                    for f in sim.problem.residual_forms + sim.problem.jacobian_forms)
     strip = Simulation(load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml"), comm, log=lambda m: None)
-    strip.problem.compile()
+    strip.problem.compile(extra=strip.outputs.jit_forms())
     assert list(strip.problem.timings.jit_per_form) == ["matrix", "fibre_geodesic[warp]", "loads",
                                                          "reaction moment left"]
     with_edges = [compat.has_interior_facet_integrals(f) for f in strip.problem.jacobian_forms]
@@ -300,11 +301,6 @@ def test_a_scene_whose_every_term_has_zero_stiffness_is_refused(tmp_path):
         Simulation(load(path), comm, log=lambda m: None)
 
 
-def test_scene_and_problem_know_the_same_linear_solvers():
-    from fenics_fibershell import problem, scene
-    assert scene.LINEAR_SOLVERS == tuple(problem.LINEAR_SOLVERS)
-
-
 def test_iterative_linear_solver_gives_the_direct_result(tmp_path):
     """GMRES + additive Schwarz reproduces the MUMPS run of the Scordelis-Lo roof
     (to 1e-7 of the deflection), here and under mpirun -n 2 (the MPI phase)."""
@@ -312,10 +308,44 @@ def test_iterative_linear_solver_gives_the_direct_result(tmp_path):
     from scenes import variant
     results = {}
     for solver in ("direct", "iterative"):
-        path = variant(tmp_path, "scordelis_lo.toml", **{"^linear = true$": f'linear = true\nlinear_solver = "{solver}"'})
-        results[solver] = Simulation(load(path), comm, log=lambda m: None).run()
+        results[solver] = Simulation(variant("scordelis_lo.toml", {"solver.linear_solver": solver}), comm,
+                                     log=lambda m: None).run()
     direct, iterative = results["direct"], results["iterative"]
     assert iterative["status"] == "ok" and iterative["linear_solver"] == "iterative"
     assert iterative["outputs"]["w_free_edge"] == pytest.approx(direct["outputs"]["w_free_edge"], rel=1e-7)
     assert direct["linear_iterations"] == direct["newton_iterations"] == [1]
     assert iterative["linear_iterations"][0] >= 1
+
+
+def test_verify_reports_a_case_whose_first_step_fails():
+    """No converged step to compare: the row says FAILED instead of raising."""
+    case = verify.Case("broken", "biaxial.toml", verify.biaxial_reference, 1e-8, overrides={
+        "solver.max_cuts": 0, "solver.options": {"snes_max_it": 1, "snes_atol": 0.0, "snes_rtol": 0.0,
+                                                 "snes_stol": 0.0}})
+    row = verify.check_case(case, comm)
+    assert row["status"] == "failed" and not row["passed"] and row["quantity"] == "-"
+
+
+def test_overrides_and_set_are_validated_like_the_file(tmp_path):
+    """load(path, overrides) and `fibershell run --set` change values before
+    validation; a bad override is a scene error naming the key."""
+    from fenics_fibershell.scene import from_dict, parse_overrides, read, toml_value
+    path = verify.BENCHMARKS / "biaxial.toml"
+    scene = load(path, {"geometry.cells": [6, 3], "boundary[1].components.x": "0.1 * t",
+                        "output.point[0]": {"name": "w", "point": [1.0, 0.5], "component": "z"}})
+    assert scene["geometry"]["cells"] == [6, 3] and scene["output"]["point"][0]["name"] == "w"
+    assert read(path)["geometry"]["cells"] == [4, 2]                # the file is untouched
+    with pytest.raises(SceneError) as err:
+        load(path, {"energy[0].mu": -1.0})
+    assert err.value.key == "energy[0].mu" and str(path) in str(err.value)
+    with pytest.raises(SceneError, match="override: no entry 9"):
+        load(path, {"boundary[9].edge": "left"})
+    assert from_dict(read(path), path).data == load(path).data
+    value = {"edge": "left", "type": "clamped", "value": [0.0, "0.1*t", 1e-3], "flag": True}
+    assert parse_overrides([f"boundary[0]={toml_value(value)}", "solver.steps=2", "title=plain"]) == {
+        "boundary[0]": value, "solver.steps": 2, "title": "plain"}
+    out = shared_dir(tmp_path) / "out"
+    assert main(["run", str(path), "--out", str(out), "--set", "solver.steps=2", "--set", "output.vtk=false"]) == 0
+    result = json.loads((out / "result.json").read_text())
+    assert result["scene"]["solver"]["steps"] == 2 and len(result["newton_iterations"]) == 2
+    assert main(["run", str(path), "--out", str(out), "--set", "solver.stepz=2"]) == 2

@@ -21,12 +21,12 @@ comm = MPI.COMM_WORLD
 
 
 @pytest.mark.parametrize("factor, modes", [(0.97, 0), (1.03, 1), (2.0, 1), (2.1, 2)])
-def test_negative_eigenvalues_count_the_euler_modes(tmp_path, factor, modes):
+def test_negative_eigenvalues_count_the_euler_modes(factor, modes):
     scene = load(verify.BENCHMARKS / "compressed_strip.toml")
     koiter = scene["energy"][0]
     eps_cr = math.pi ** 2 * koiter["thickness"] ** 2 / (3 * scene["parameters"]["L"] ** 2)
-    path = variant(tmp_path, "compressed_strip.toml", **{r"^eps = .*$": f"eps = {factor * eps_cr!r}"})
-    result = Simulation(load(path), comm, log=lambda m: None).run()
+    result = Simulation(variant("compressed_strip.toml", {"parameters.eps": factor * eps_cr}), comm,
+                        log=lambda m: None).run()
     assert result["status"] == "ok"
     # the straight branch: homogeneous compression, end force W (1 - eps) C E_11 with
     # the Green strain E_11 = ((1 - eps)^2 - 1)/2 and C = E t

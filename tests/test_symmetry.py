@@ -13,12 +13,10 @@
 """
 import math
 
-import pytest
 import ufl
 from mpi4py import MPI
 
 from fenics_fibershell import c1, kinematics, verify
-from fenics_fibershell.scene import load
 from fenics_fibershell.simulation import Simulation
 from scenes import variant
 
@@ -26,33 +24,33 @@ comm = MPI.COMM_WORLD
 quiet = dict(log=lambda m: None)
 
 
-def strip(tmp_path, n, whole):
+def strip(n, whole):
     """The in-plane strip on n (half) x n/4 crossed cells; ``whole`` mirrors it about x = 0."""
-    edits = {r"^cells = .*$": f"cells = [{2 * n if whole else n}, {n // 4}]"}
+    edits = {"geometry.cells": [2 * n if whole else n, n // 4]}
     if whole:
-        edits[r"^corners = .*$"] = "corners = [[-1.0, 0.0], [1.0, 0.2]]"
-        edits[r'^type = "symmetry"\ncomponent = "x"$'] = 'type = "clamped"'
-    result = Simulation(load(variant(tmp_path, "inplane_strip_half.toml", **edits)), comm, **quiet).run()
+        edits["geometry.corners"] = [[-1.0, 0.0], [1.0, 0.2]]
+        edits["boundary[0]"] = {"edge": "left", "type": "clamped"}
+    result = Simulation(variant("inplane_strip_half.toml", edits), comm, **quiet).run()
     assert result["status"] == "ok" and result["stability"]["verdict"] == "stable"
     return result["outputs"]
 
 
-def test_symmetric_half_equals_the_whole_and_converges(tmp_path):
+def test_symmetric_half_equals_the_whole_and_converges():
     """Half and whole agree to 1e-10 (measured 1e-14) on every output; the
     centre deflection converges at order 2.8 (P2; 8, 16, 32 cells)."""
     halves = {}
     for n in (8, 16):
-        half, whole = strip(tmp_path, n, False), strip(tmp_path, n, True)
+        half, whole = strip(n, False), strip(n, True)
         for name in half:
             assert abs(half[name] - whole[name]) <= 1e-10 * abs(whole[name]), (n, name, half[name], whole[name])
         halves[n] = half
-    halves[32] = strip(tmp_path, 32, False)
+    halves[32] = strip(32, False)
     d = [abs(halves[2 * n]["centre_uy"] - halves[n]["centre_uy"]) for n in (8, 16)]
     order = math.log2(d[0] / d[1])
     assert order > 2.0, f"successive differences {d}: order {order:.2f}"
 
 
-def test_old_symmetry_edge_loses_the_whole(tmp_path, monkeypatch):
+def test_old_symmetry_edge_loses_the_whole(monkeypatch):
     """The former symmetry edge (consistency for every director, penalty on n
     only) fails the comparison, and the stability check flags its half as
     unstable: the unpenalised consistency term for c cost coercivity."""
@@ -65,26 +63,22 @@ def test_old_symmetry_edge_loses_the_whole(tmp_path, monkeypatch):
             form += alpha / h * kin.reference.area_ratio * term.stiffness(nu) * ufl.dot(
                 term.director, ufl.grad(kin.current.x - kin.reference.x) * nu) * ufl.dot(term.director, slope) * ds
         return form
-    whole = strip(tmp_path, 8, True)
+    whole = strip(8, True)
     monkeypatch.setattr(c1, "symmetry_edge", n_only)
-    path = variant(tmp_path, "inplane_strip_half.toml", **{r"^cells = .*$": "cells = [8, 2]"})
-    half = Simulation(load(path), comm, **quiet).run()
+    half = Simulation(variant("inplane_strip_half.toml", {"geometry.cells": [8, 2]}), comm, **quiet).run()
     assert abs(half["outputs"]["centre_uy"] / whole["centre_uy"] - 1) > 1e-4
     assert half["stability"]["verdict"] == "unstable"
 
 
-def annulus(tmp_path, scene, size):
-    edits = ({r"^cells = .*$": f"cells = [{size}, {size}]"} if "polar" in scene
-             else {r"^options = .*$": "options = { inner_radius = 1.5, outer_radius = 3.0, "
-                                      f"angle = 1.5707963267948966, h = {size} }}"})
-    sc = load(variant(tmp_path, scene, **edits))
+def annulus(scene, size):
+    sc = variant(scene, {"geometry.cells": [size, size]} if "polar" in scene else {"geometry.options.h": size})
     result = Simulation(sc, comm, **quiet).run()
     assert result["status"] == "ok" and result["stability"]["verdict"] == "stable"
     reference = verify.radial_annulus_reference(sc, 1.0)
     return {k: result["outputs"][k] for k in reference}, reference
 
 
-def test_two_parametrisations_give_the_same_annulus(tmp_path):
+def test_two_parametrisations_give_the_same_annulus():
     """Polar rectangle (4, 8 cells) and Cartesian gmsh mesh (h = 0.4, 0.2), P3:
     the error of the mean hoop stretch against the axisymmetric reference falls
     at order > 1.8 in both (measured 2.1 polar, 3.5 Cartesian) to below 1e-7
@@ -94,7 +88,7 @@ def test_two_parametrisations_give_the_same_annulus(tmp_path):
     for scene, sizes in (("annulus_nominal_polar.toml", (4, 8)), ("annulus_nominal.toml", (0.4, 0.2))):
         errors = []
         for size in sizes:
-            computed, reference = annulus(tmp_path, scene, size)
+            computed, reference = annulus(scene, size)
             errors.append(abs(computed["mean_stretch"] / reference["mean_stretch"] - 1))
         fine[scene] = computed
         order = math.log2(errors[0] / errors[1])

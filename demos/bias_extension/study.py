@@ -21,14 +21,13 @@ Run ``python3 demos/bias_extension/study.py --out results/bias_extension``
 """
 import argparse
 import math
-import re
 from pathlib import Path
 
 import numpy as np
 from mpi4py import MPI
 
 from fenics_fibershell import postprocess
-from fenics_fibershell.scene import load_text
+from fenics_fibershell.scene import load, read
 from fenics_fibershell.simulation import Simulation
 
 comm = MPI.COMM_WORLD
@@ -101,29 +100,25 @@ def transition_width(sigma, gamma, plateau=0.1):
     return float(hi - lo)
 
 
-STIFF_FIBRES = '[[energy]]\nterm = "fibre_stretch"\nfibres = ["warp", "weft"]\neps_L = 100.0\n'
+STIFF_FIBRES = {"term": "fibre_stretch", "fibres": ["warp", "weft"], "eps_L": 100.0}
 
 
 def scene_with(cells=None, beta_g=None, steps=None, stiff=False):
-    """The scene with its mesh, in-plane bending and steps changed (rank 0 writes);
-    ``stiff`` replaces the inextensibility constraint by fibre stretching with
-    ``eps_L / eps_a = 1e4``."""
-    text = SCENE.read_text()
+    """The scene with its mesh, in-plane bending and steps changed; ``stiff``
+    replaces the inextensibility constraint by fibre stretching with
+    ``eps_L / eps_a = 1e4``.  ``beta_g = 0`` switches the in-plane bending off:
+    nothing of it is built or compiled."""
+    energy = [e["term"] for e in read(SCENE)["energy"]]
+    overrides = {}
     if stiff:
-        block = '[[energy]]\nterm = "inextensible"\nfibres = ["warp", "weft"]\nmethod = "multiplier"\n'
-        assert block in text
-        text = text.replace(block, STIFF_FIBRES)
+        overrides[f"energy[{energy.index('inextensible')}]"] = STIFF_FIBRES
     if cells is not None:
-        text = re.sub(r"^cells = .*$", f"cells = [{cells}, {2 * cells}]", text, count=1, flags=re.M)
+        overrides["geometry.cells"] = [cells, 2 * cells]
     if beta_g is not None:
-        # beta_g = 0 leaves the term out: nothing of it is built or compiled
-        block = r'\[\[energy\]\]\nterm = "fibre_bending"\nfibres = \["warp", "weft"\]\nmode = "geodesic"\nbeta = .*\n'
-        text = re.sub(block, "" if beta_g == 0 else
-                      f'[[energy]]\nterm = "fibre_bending"\nfibres = ["warp", "weft"]\nmode = "geodesic"\n'
-                      f'beta = {beta_g!r}\n', text, count=1)
+        overrides[f"energy[{energy.index('fibre_bending')}].beta"] = beta_g
     if steps is not None:
-        text = re.sub(r"^steps = .*$", f"steps = {steps}", text, count=1, flags=re.M)
-    return load_text(text, comm)
+        overrides["solver.steps"] = steps
+    return load(SCENE, overrides)
 
 
 def run_case(cells, beta_g, log=lambda m: None, stiff=False):

@@ -1,0 +1,71 @@
+"""Compiling the forms: the JIT cache filled once, shared out over the MPI ranks.
+
+FFCx plus gcc is the largest fixed cost of a run (a minute cold for the full
+model).  Each distinct form is compiled once, the largest first, and under MPI
+the ranks take different forms, so that the compile is shared out instead of
+done on rank 0 while the others wait.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+import time
+
+import ufl
+import ufl.corealg.traversal
+
+from . import compat
+
+
+def fill_cache(ufl_forms, comm, jit_params=None) -> list:
+    """Compile expanded ``ufl_forms`` into the JIT cache, shared out over the ranks.
+
+    DOLFINx compiles every form on rank 0 while the other ranks wait (busy, in
+    an MPI reduction).  Here forms with equal signatures are compiled once, the
+    largest first; each rank takes the next unclaimed one (an exclusive claim
+    file in a directory all ranks see), compiles it alone and waits for the
+    others without spinning.  Afterwards every rank loads every form from the
+    cache.  Returns ``(seconds, compiled)`` per form, the same on every rank;
+    ``compiled`` is False for a form found in the cache (warm).
+    """
+    unique = {}
+    for form in ufl_forms:
+        unique.setdefault(form.signature(), form)
+    order = sorted(unique, key=lambda sig: -_size(unique[sig]))
+    claims = None
+    if comm.size > 1 and comm.rank == 0:
+        cache = compat.jit_cache_dir()
+        cache.mkdir(parents=True, exist_ok=True)
+        claims = tempfile.mkdtemp(prefix="claims-", dir=cache)
+    claims = comm.bcast(claims, root=0)
+    mine = {}
+    for k, signature in enumerate(order):
+        if claims is not None:
+            try:
+                os.close(os.open(os.path.join(claims, str(k)), os.O_CREAT | os.O_EXCL))
+            except FileExistsError:
+                continue
+        start = time.perf_counter()
+        compiled = compat.compile_into_cache(unique[signature], jit_params)
+        mine[signature] = (time.perf_counter() - start, compiled)
+    if claims is not None:
+        idle_barrier(comm)
+        if comm.rank == 0:
+            shutil.rmtree(claims, ignore_errors=True)
+    done = {}
+    for part in comm.allgather(mine):
+        done.update(part)
+    return [done[form.signature()] for form in ufl_forms]
+
+
+def _size(form) -> int:
+    """Distinct nodes of a form's expression graphs: a proxy for its compile time."""
+    return sum(sum(1 for _ in ufl.corealg.traversal.unique_pre_traversal(i.integrand())) for i in form.integrals())
+
+
+def idle_barrier(comm, poll=0.02) -> None:
+    """An MPI barrier that sleeps while it waits (``comm.Barrier`` spins a core)."""
+    request = comm.Ibarrier()
+    while not request.Test():
+        time.sleep(poll)

@@ -1,0 +1,293 @@
+"""Solving a :class:`~fenics_fibershell.problem.ShellProblem`: assembly at a
+state, linear solvers, Newton (PETSc SNES) and load stepping.
+
+:func:`assemble_residual` and :func:`assemble_jacobian` evaluate the discrete
+equations at a state, :class:`LinearSolver` solves with the production
+settings of :data:`LINEAR_SOLVERS`, :func:`newton_iteration` is one Newton
+iteration built from them (what the benchmarks time), and
+:class:`LoadStepper` walks the load path with SNES, the tangent predictor and
+step cutting.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from mpi4py import MPI
+from petsc4py import PETSc
+
+from . import compat
+
+SNES_OPTIONS = {
+    "snes_type": "newtonls",
+    "snes_linesearch_type": "basic",   # 'bt' stalled on shells (DOLFINX-0.5.2-FACTS.md)
+    "snes_divergence_tolerance": -1,   # the default DTOL stops after one step
+    # |F| has a round-off floor that grows with stiffness and mesh size: the step
+    # test (|dx| < stol |x|) ends Newton there instead of an absolute |F| target.
+    "snes_rtol": 1e-10, "snes_atol": 1e-12, "snes_stol": 1e-11, "snes_max_it": 25,
+}
+
+# The linear solver of each Newton iteration, by the scene's `solver.linear_solver`
+# (docs/scaling.md has the measurements behind the choice).
+LINEAR_SOLVERS = {
+    # MUMPS LU: the default.  C0-IP Kirchhoff-Love Jacobians are fourth-order
+    # operators with a membrane/bending stiffness ratio ~ (R/t)^2: algebraic
+    # multigrid (GAMG, BoomerAMG) and ILU did not converge on them.
+    # MUMPS keeps its default workspace relaxation ICNTL(14) = 20%: with 100% its
+    # single allocation for 1e6 P3 dofs on one rank (29 GB) exceeded the 24 GiB.
+    "direct": {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"},
+    # GMRES with overlapping additive Schwarz, one subdomain per rank, each
+    # factorised by MUMPS on its own rank: no distributed factorisation.
+    "iterative": {"ksp_type": "gmres", "ksp_gmres_restart": 100, "ksp_rtol": 1e-8, "ksp_max_it": 400,
+                  "pc_type": "asm", "pc_asm_overlap": 4, "sub_ksp_type": "preonly", "sub_pc_type": "lu",
+                  "sub_pc_factor_mat_solver_type": "mumps"},
+}
+
+
+def assemble_residual(problem, x) -> None:
+    """``problem.b = F(x)``; the rows of prescribed dofs hold ``x - g``."""
+    start = time.perf_counter()
+    compat.ghost_update(x)
+    compat.assign_vector(problem.state, x)
+    compat.assemble_vector_into(problem.b, problem.residual_forms)
+    compat.set_bc_residual(problem.b, problem.bcs, x)
+    problem.timings.assembly += time.perf_counter() - start
+
+
+def assemble_jacobian(problem, x=None) -> None:
+    """``problem.A = dF/dx`` at ``x`` (default: the current state), prescribed rows
+    and columns replaced by identity."""
+    start = time.perf_counter()
+    if x is not None:
+        compat.ghost_update(x)
+        compat.assign_vector(problem.state, x)
+    compat.assemble_matrix_into(problem.A, problem.jacobian_forms, problem.bcs)
+    problem.timings.assembly += time.perf_counter() - start
+
+
+class LinearSolver:
+    """A KSP with the options of ``LINEAR_SOLVERS[name]`` (the production
+    settings) under a prefix of its own, removed again by :meth:`close`."""
+
+    def __init__(self, comm, name="direct"):
+        self.ksp = PETSc.KSP().create(comm)
+        self.prefix = f"fibershell_ksp_{id(self)}_"
+        self.ksp.setOptionsPrefix(self.prefix)
+        self._options = set_options(self.prefix, LINEAR_SOLVERS[name])
+        self.ksp.setFromOptions()
+
+    def factor(self, A) -> None:
+        """Set up for ``A``: for MUMPS the analysis (first call) and the numeric factorisation."""
+        self.ksp.setOperators(A)
+        self.ksp.setUp()
+
+    def solve(self, b, x) -> int:
+        """``x = A^-1 b`` with the operator of :meth:`factor`; Krylov iterations."""
+        self.ksp.solve(b, x)
+        if self.ksp.getConvergedReason() <= 0:
+            raise RuntimeError(f"linear solve failed (KSP reason {self.ksp.getConvergedReason()})")
+        return self.ksp.getIterationNumber()
+
+    def close(self) -> None:
+        clear_options(self._options)
+        self.ksp.destroy()
+
+
+def set_options(prefix: str, options: dict) -> list:
+    """Put ``options`` into PETSc's (global) options table under ``prefix``; the keys set."""
+    table = PETSc.Options()
+    for key, value in options.items():
+        table[prefix + key] = value
+    return [prefix + key for key in options]
+
+
+def clear_options(keys) -> None:
+    """Remove options set by :func:`set_options`.  The table is global and holds
+    512 entries: left behind, the options of finished solvers fill it, and a
+    later one whose ``id`` Python reuses would inherit them."""
+    table = PETSc.Options()
+    for key in keys:
+        table.delValue(key)
+
+
+def newton_iteration(problem, x, solver: LinearSolver) -> dict:
+    """One Newton iteration at ``x`` as SNES does it: assemble ``F`` and ``J``,
+    factorise, solve ``J dx = F``, ``x -= dx``.  Wall seconds of its parts and
+    the Krylov iterations (the largest over the ranks)."""
+    comm = problem.mesh.comm
+    t0 = time.perf_counter()
+    assemble_residual(problem, x)
+    assemble_jacobian(problem)
+    t1 = time.perf_counter()
+    solver.factor(problem.A)
+    dx = x.duplicate()
+    krylov = solver.solve(problem.b, dx)
+    t2 = time.perf_counter()
+    x.axpy(-1.0, dx)
+    dx.destroy()
+    return {"assembly_s": comm.allreduce(t1 - t0, op=MPI.MAX), "solve_s": comm.allreduce(t2 - t1, op=MPI.MAX),
+            "krylov_iterations": krylov}
+
+
+class StepFailed(RuntimeError):
+    """Newton did not converge and step cutting ran out of tries."""
+
+
+class LoadStepper:
+    """Newton (PETSc SNES) along the load path ``t: 0 -> 1``.
+
+    ``steps`` equal steps are tried; a diverged step is retried with half the
+    increment, at most ``max_cuts`` times in a row and never below
+    ``1/steps / 2^max_cuts``, and the increment doubles
+    again (up to ``1/steps``) after a step that took at most ``easy_iterations``.
+    Each step starts from the tangent predictor (the linearised response to
+    the load and boundary-value increment, solved at the last converged state)
+    or from the secant extrapolation of the last two states, whichever has the
+    smaller residual.  Setting only the new boundary values and starting from
+    the last state would strain the first cell layer by the whole increment; on
+    fine meshes that start can fold the sheet over (a spurious but stable
+    equilibrium, since ``J`` is orientation-blind).  ``linear=True`` solves the
+    geometrically linear problem: the tangent predictor from the reference
+    state to ``t = 1`` is the answer (one linear solve, no Newton).
+    ``linear_solver`` names one of :data:`LINEAR_SOLVERS`; ``options`` are PETSc
+    options over :data:`SNES_OPTIONS` and it, passed through under the prefix
+    ``fibershell_<id>_``.
+    """
+
+    def __init__(self, problem, steps=1, max_cuts=6, options=None, log=print,
+                 easy_iterations=5, linear_solver="direct", linear=False):
+        self.problem, self.steps, self.max_cuts, self.log = problem, steps, max_cuts, log
+        self.linear = linear
+        self.easy_iterations = easy_iterations
+        self.min_step = 1.0 / steps / 2 ** max_cuts
+        comm = problem.mesh.comm
+        self.snes = PETSc.SNES().create(comm)
+        prefix = f"fibershell_{id(self)}_"
+        self.snes.setOptionsPrefix(prefix)
+        self._options = set_options(prefix, {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})})
+        self.snes.setFromOptions()
+        self.iterative = self.snes.getKSP().getType() != PETSc.KSP.Type.PREONLY
+        self.snes.setFunction(lambda snes, x, b: assemble_residual(problem, x), problem.b)
+        self.snes.setJacobian(lambda snes, x, A, P: assemble_jacobian(problem, x), problem.A)
+        self.x = compat.petsc_vector(problem.state).copy()
+        self.history = []   # one dict per converged step
+
+    def close(self):
+        """Remove this stepper's PETSc options (:func:`clear_options`) and destroy its SNES."""
+        clear_options(self._options)
+        self._options = []
+        self.snes.destroy()
+
+    def _residual_norm(self, t, state) -> float:
+        """|F| at load ``t`` and ``state`` (boundary values imposed)."""
+        p = self.problem
+        p.t.value = t
+        p.update_boundary_values()
+        trial = state.copy()
+        compat.set_bc_values(trial, p.bcs)
+        assemble_residual(p, trial)
+        norm = p.b.norm()
+        trial.destroy()
+        return norm
+
+    def _tangent_guess(self, t_saved, t, saved, guess):
+        """``guess = saved + dx`` with ``K dx = -F(saved; t) - K (g(t) - saved)`` and the
+        tangent ``K`` at the converged state ``saved`` and its load ``t_saved``."""
+        p = self.problem
+        p.t.value = t_saved
+        # a copied PETSc vector holds its owned entries only: the lifting reads ghosts too
+        compat.ghost_update(saved)
+        compat.assign_vector(p.state, saved)
+        start = time.perf_counter()
+        compat.assemble_matrix_into(p.A, p.jacobian_forms, p.bcs)
+        p.t.value = t
+        p.update_boundary_values()
+        compat.assemble_predictor_rhs(p.b, p.residual_forms, p.jacobian_forms, p.bcs, saved)
+        p.timings.assembly += time.perf_counter() - start
+        start = time.perf_counter()
+        ksp = self.snes.getKSP()
+        ksp.setOperators(p.A)
+        ksp.solve(p.b, guess)
+        p.timings.solve += time.perf_counter() - start
+        guess.axpy(1.0, saved)
+        compat.ghost_update(guess)
+
+    def _solve_at(self, t, guess) -> tuple[bool, int, int]:
+        """Newton at load ``t`` from ``guess``: (converged, Newton iterations, Krylov iterations)."""
+        p = self.problem
+        p.t.value = t
+        p.update_boundary_values()
+        guess.copy(self.x)
+        compat.set_bc_values(self.x, p.bcs)
+        start, assembly_before = time.perf_counter(), p.timings.assembly
+        self.snes.solve(None, self.x)
+        # the linear solves: SNES time less the assembly done in its callbacks
+        p.timings.solve += time.perf_counter() - start - (p.timings.assembly - assembly_before)
+        reason, its = self.snes.getConvergedReason(), self.snes.getIterationNumber()
+        finite = np.isfinite(self.snes.getFunctionNorm())
+        ok = reason > 0 and finite
+        if ok:
+            compat.assign_vector(p.state, self.x)
+        return ok, its, self.snes.getLinearSolveIterations()
+
+    def run(self, on_step=None):
+        """Walk the load path; ``on_step(t)`` is called after every converged step.
+
+        Raises :class:`StepFailed` (the last converged state stays in ``u``)."""
+        p = self.problem
+        t, dt, cuts = 0.0, 1.0 / self.steps, 0
+        saved = compat.petsc_vector(p.state).copy()
+        previous, t_previous = None, None     # the converged state before `saved`
+        guess = saved.duplicate()
+        while t < 1.0 - 1e-12:
+            target = min(1.0, t + dt)
+            # Predictors: the tangent one, and the secant extrapolation of the last two
+            # converged states, or the last state itself (large rotations: a straight
+            # extrapolation of u leaves the circle); the one closest to equilibrium wins.
+            self._tangent_guess(t, target, saved, guess)
+            if self.linear:
+                compat.assign_vector(p.state, guess)
+                self.history.append({"t": 1.0, "newton_iterations": 1, "linear_iterations":
+                                     self.snes.getKSP().getIterationNumber()})
+                self.log("  geometrically linear: one linear solve from the reference state")
+                if on_step is not None:
+                    on_step(1.0)
+                break
+            if previous is not None:
+                secant = saved.copy()
+                secant.axpy((target - t) / (t - t_previous), saved - previous)
+                candidates = [guess.copy(), saved.copy(), secant]
+                norms = [self._residual_norm(target, c) for c in candidates]
+                candidates[int(np.argmin(norms))].copy(guess)
+                for c in candidates:
+                    c.destroy()
+            ok, its, linear_its = self._solve_at(target, guess)
+            if not ok:
+                compat.assign_vector(p.state, saved)   # the SNES callbacks wrote their iterates into it
+                p.t.value = t
+                cuts += 1
+                # Bounded both ways: at most max_cuts halvings in a row, and never a
+                # step below 1/steps / 2^max_cuts (tiny steps that "converge" at once
+                # would otherwise let the cutting run on without end).
+                if cuts > self.max_cuts or 0.5 * dt < self.min_step:
+                    raise StepFailed(f"Newton diverged at t = {target:.6g} after {cuts - 1} step cuts "
+                                     f"(step {dt:.3g}, smallest allowed {self.min_step:.3g}; last converged "
+                                     f"t = {t:.6g}, SNES reason {self.snes.getConvergedReason()})")
+                dt *= 0.5
+                self.log(f"  step to t = {target:.6g} diverged ({its} its): cutting to dt = {dt:.4g}")
+                continue
+            if previous is None:
+                previous = saved.duplicate()
+            saved.copy(previous)
+            t_previous, t, cuts = t, target, 0
+            if its <= self.easy_iterations:     # grow a cut step back towards 1/steps
+                dt = min(2 * dt, 1.0 / self.steps)
+            compat.petsc_vector(p.state).copy(saved)
+            self.history.append({"t": t, "newton_iterations": its, "linear_iterations": linear_its})
+            krylov = f"{linear_its} Krylov iterations, " if self.iterative else ""
+            self.log(f"  t = {t:.6g}: converged in {its} Newton iterations "
+                     f"({krylov}|F| = {self.snes.getFunctionNorm():.2e})")
+            if on_step is not None:
+                on_step(t)
+        p.t.value = 1.0
+        return self.history
