@@ -5,7 +5,7 @@ STAMP   := .venv/.fibershell-installed
 MPIRUN  := mpirun --allow-run-as-root --oversubscribe -n 2
 DEMO_OUT ?= results/inplane_bending_strip
 
-.PHONY: demo demo-kinematics test test-serial test-mpi install clean
+.PHONY: demo demo-kinematics test test-serial test-mpi container-test jit-cache install clean
 
 # The flagship: in-plane fibre bending of a strip (demos/inplane_bending_strip.py).
 demo: $(STAMP)
@@ -25,6 +25,16 @@ test-mpi: $(STAMP)
 
 test-serial: $(STAMP)
 	$(PYTHON) -m pytest
+
+# Build the Dockerfile and run the README's container lines with podman (scripts/container-test.sh).
+container-test: $(STAMP)
+	bash scripts/container-test.sh
+
+# Fill the JIT cache with the forms of the demo and the benchmarks (the image build runs it).
+jit-cache: $(STAMP)
+	$(PYTHON) demos/inplane_bending_strip.py --out /tmp/fibershell-jit-cache > /dev/null
+	$(PYTHON) -m fenics_fibershell.cli verify > /dev/null
+	rm -rf /tmp/fibershell-jit-cache
 
 install: $(STAMP)
 

@@ -81,6 +81,20 @@ def global_max(comm, local_values) -> float:
     return comm.allreduce(local, op=MPI.MAX)
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _as_created(path, directory: bool) -> None:
+    """Give a ``mkstemp``/``mkdtemp`` file (0600) or folder (0700) the mode an
+    ordinary ``open``/``mkdir`` would (0666/0777 less the umask): results are for
+    the user's other tools, and a container writes them into a mounted folder
+    that the host user must be able to read."""
+    os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
+
+
 def write_atomic(path, data: bytes | str, comm=None) -> None:
     """Write ``path`` whole or not at all (temporary file, then rename), on rank 0."""
     if comm is not None and comm.rank != 0:
@@ -92,6 +106,7 @@ def write_atomic(path, data: bytes | str, comm=None) -> None:
     try:
         with os.fdopen(fd, mode) as f:
             f.write(data)
+        _as_created(tmp, directory=False)
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)
@@ -138,6 +153,7 @@ def atomic_directory(path, comm: MPI.Comm = MPI.COMM_WORLD):
     if comm.rank == 0:
         path.parent.mkdir(parents=True, exist_ok=True)
         staging = tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.staging.")
+        _as_created(staging, directory=True)
     staging = Path(comm.bcast(staging, root=0))
     ok = False
     try:

@@ -110,3 +110,19 @@ def test_atomic_directory_replaces_whole(tmp_path):
             postprocess.write_json(staging / "r.json", {"v": text})
     assert json.loads((target / "r.json").read_text()) == {"v": "second"}
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
+
+
+def test_results_are_readable_like_ordinary_files(tmp_path):
+    """Atomic writes go through mkstemp/mkdtemp (0600/0700); the results get the
+    modes of an ordinary open/mkdir under the umask, so that the host user can
+    read what a container wrote into a mounted folder."""
+    import os
+    out = Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0)) / "out"
+    old = os.umask(0o022)
+    try:
+        with postprocess.atomic_directory(out) as staging:
+            postprocess.write_json(staging / "result.json", {"a": 1}, MPI.COMM_WORLD)
+    finally:
+        os.umask(old)
+    assert (out.stat().st_mode & 0o777) == 0o755
+    assert ((out / "result.json").stat().st_mode & 0o777) == 0o644

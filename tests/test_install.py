@@ -39,7 +39,9 @@ def test_dockerfile_uses_the_install_script():
              if l.strip() and not l.lstrip().startswith("#")]
     assert lines[0] == "FROM debian:12"
     runs = [l for l in lines if l.startswith("RUN")]
-    assert runs == ["RUN bash scripts/install.sh"], "the Dockerfile must install through scripts/install.sh only"
+    assert runs == ["RUN bash scripts/install.sh && apt-get clean && rm -rf /var/lib/apt/lists/*",
+                    "RUN make jit-cache"], \
+        "the Dockerfile must install through scripts/install.sh only (then drop apt's caches) and fill the JIT cache"
     assert lines[-1] == 'CMD ["make", "demo"]'
 
 
@@ -52,3 +54,20 @@ def test_readme_opens_with_the_two_commands_and_ci_runs_the_test_command():
     assert re.search(r"^make test$", ci, re.M)
     makefile = (ROOT / "Makefile").read_text()
     assert "scripts/install.sh" in makefile
+
+
+def test_readme_container_lines_are_the_ones_the_container_test_runs():
+    """scripts/container-test.sh runs the docker lines between the README's
+    container markers (docker -> podman), and CI runs the script."""
+    readme = (ROOT / "README.md").read_text()
+    block = re.search(r"<!-- container:begin -->\n```sh\n(.*?)```\n<!-- container:end -->", readme, re.S).group(1)
+    lines = [re.sub(r" *#.*$", "", l) for l in block.splitlines() if l.startswith("docker ")]
+    assert len(lines) == 3
+    assert lines[0] == "docker build -t fibershell ."
+    assert lines[1].startswith("docker run ") and lines[1].endswith(" fibershell")          # the default command
+    assert lines[2].endswith("fibershell mpirun --allow-run-as-root --oversubscribe -n 2 .venv/bin/fibershell verify")
+    assert all('-v "$PWD/results:/opt/fenics_fibershell/results"' in l for l in lines[1:])
+    script = (ROOT / "scripts" / "container-test.sh").read_text()
+    assert "<!-- container:begin -->" in script and "<!-- container:end -->" in script
+    assert re.search(r"^make container-test$", (ROOT / ".ci" / "run").read_text(), re.M)
+    assert "container-test:" in (ROOT / "Makefile").read_text()
