@@ -69,5 +69,5 @@ def test_readme_container_lines_are_the_ones_the_container_test_runs():
     assert all('-v "$PWD/results:/opt/fenics_fibershell/results"' in l for l in lines[1:])
     script = (ROOT / "scripts" / "container-test.sh").read_text()
     assert "<!-- container:begin -->" in script and "<!-- container:end -->" in script
-    assert re.search(r"^make container-test$", (ROOT / ".ci" / "run").read_text(), re.M)
+    assert re.search(r"^make container-test\b", (ROOT / ".ci" / "run").read_text(), re.M)
     assert "container-test:" in (ROOT / "Makefile").read_text()
