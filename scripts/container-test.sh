@@ -38,17 +38,12 @@ cannot() {
 }
 
 # --- 1. the engine --------------------------------------------------------------
-missing=()
-for p in podman buildah debootstrap runc; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
+. "$here/scripts/debian-packages.sh"
+mapfile -t missing < <(missing_packages podman buildah debootstrap runc)
 if [ ${#missing[@]} -gt 0 ]; then
   [ "$(id -u)" = 0 ] || cannot "missing Debian packages ${missing[*]} and not root to install them"
   say "installing ${missing[*]}"
-  export DEBIAN_FRONTEND=noninteractive
-  apt-get update -q >/dev/null
-  apt-get install -y -q --no-install-recommends "${missing[@]}" >/dev/null \
-    || cannot "apt-get could not install ${missing[*]}"
+  apt_install "${missing[@]}" >/dev/null || cannot "apt-get could not install ${missing[*]}"
 fi
 mkdir -p "$state"
 cat > "$state/containers.conf" <<'EOF'

@@ -28,16 +28,12 @@ if [ "${ID:-}" != "debian" ] || [ "${VERSION_ID:-}" != "12" ]; then
 whose python3-dolfinx is DOLFINx 0.5.2. Use the Dockerfile (debian:12) on other systems."
 fi
 
-missing=()
-for p in "${packages[@]}"; do
-  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
-done
+. "$here/scripts/debian-packages.sh"
+mapfile -t missing < <(missing_packages "${packages[@]}")
 if [ ${#missing[@]} -gt 0 ]; then
   [ "$(id -u)" = 0 ] || die "missing Debian packages (${missing[*]}); run this script as root"
   echo "install.sh: installing ${missing[*]}"
-  export DEBIAN_FRONTEND=noninteractive
-  apt-get update -q
-  apt-get install -y -q --no-install-recommends "${missing[@]}"
+  apt_install "${missing[@]}"
 fi
 
 # OpenBLAS must back libblas.so.3 (MUMPS LU is ~5x faster than with reference BLAS).
