@@ -195,13 +195,10 @@ class LoadStepper:
         tangent ``K`` at the converged state ``saved`` and its load ``t_saved``."""
         p = self.problem
         p.t.value = t_saved
-        # a copied PETSc vector holds its owned entries only: the lifting reads ghosts too
-        compat.ghost_update(saved)
-        compat.assign_vector(p.state, saved)
-        start = time.perf_counter()
-        compat.assemble_matrix_into(p.A, p.jacobian_forms, p.bcs)
+        assemble_jacobian(p, saved)     # also refreshes the ghosts of `saved`, which the lifting reads
         p.t.value = t
         p.update_boundary_values()
+        start = time.perf_counter()
         compat.assemble_predictor_rhs(p.b, p.residual_forms, p.jacobian_forms, p.bcs, saved)
         p.timings.assembly += time.perf_counter() - start
         start = time.perf_counter()
