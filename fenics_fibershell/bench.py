@@ -1,12 +1,14 @@
 """``fibershell bench accuracy``: what accuracy costs in time.
 
 The sweep runs four benchmarks with smooth, non-polynomial solutions over mesh
-size x Lagrange degree (P2, P3) x penalty factor ``alpha`` x consistency on/off.
+size x Lagrange degree (P2, P3; P4 on the coarser meshes) x penalty factor
+``alpha`` x interior-penalty variant (``c1.VARIANTS``: symmetric ``lagged``,
+``incomplete``, the ``penalty``-only baseline).
 Every configuration is one whole ``fibershell run`` process on a scene variant,
 so its wall time is what a user waits for; ``result.json`` gives the split
 (mesh, JIT cold/warm, assembly, linear solve), the Newton iterations and the
 peak memory.  The first run of each set of forms (benchmark x degree x
-consistency) fills the JIT cache: its JIT time is the set's *cold* JIT, and if
+variant) fills the JIT cache: its JIT time is the set's *cold* JIT, and if
 it compiled anything it is run again, so that every recorded run is warm.
 Further parts measure an unused effect (left out, given with zero stiffness,
 switched on) and the cost of one Newton iteration against one LU
@@ -85,7 +87,7 @@ class Config:
     mesh: int                 # index into benchmark.meshes
     degree: int
     alpha_factor: float       # alpha = alpha_factor * 8 k^2 (the default)
-    consistent: bool
+    variant: str              # c1.VARIANTS
 
     @property
     def alpha(self) -> float:
@@ -94,7 +96,7 @@ class Config:
     @property
     def form_set(self) -> tuple:
         """Configurations with the same form set share compiled kernels."""
-        return (self.benchmark.name, self.degree, self.consistent)
+        return (self.benchmark.name, self.degree, self.variant)
 
     @property
     def scene(self) -> Path:
@@ -103,30 +105,37 @@ class Config:
     def overrides(self) -> dict:
         """The configuration as scene overrides (:func:`scene.load`)."""
         return {self.benchmark.mesh_key: self.benchmark.meshes[self.mesh], "discretisation.degree": self.degree,
-                "discretisation.penalty": self.alpha, "discretisation.consistent": self.consistent}
+                "discretisation.penalty": self.alpha, "discretisation.interior_penalty": self.variant}
+
+
+FULL_VARIANTS = {"lagged": (0.25, 1.0, 4.0), "incomplete": (0.25, 1.0, 4.0), "penalty": (1.0, 16.0)}
+QUICK_VARIANTS = {"lagged": (1.0,), "incomplete": (1.0,), "penalty": (1.0,)}
 
 
 @dataclass
 class Sweep:
-    degrees: tuple = (2, 3)
-    consistent_alphas: tuple = (0.25, 1.0, 4.0)
-    inconsistent_alphas: tuple = (1.0, 16.0)
+    """The configurations: every benchmark x degree x variant x alpha factor x mesh.
+    P4 runs the three coarsest meshes only; ``quick`` runs each benchmark's
+    ``quick_meshes``, P2 and P3, and the penalty-only baseline only where the
+    benchmark asks for it."""
+    variants: dict = field(default_factory=lambda: dict(FULL_VARIANTS))   # variant -> alpha factors
     quick: bool = False
     benchmarks: list | None = None           # names; all of BENCHMARKS by default
+    degrees: tuple | None = None             # default (2, 3) quick, (2, 3, 4) full
     configs: list = field(default_factory=list)
 
     def __post_init__(self):
+        degrees = self.degrees or ((2, 3) if self.quick else (2, 3, 4))
         for b in BENCHMARKS:
             if self.benchmarks is not None and b.name not in self.benchmarks:
                 continue
-            meshes = range(b.quick_meshes if self.quick else len(b.meshes))
-            variants = [(True, self.consistent_alphas)]
-            if not self.quick or b.quick_penalty_only:
-                variants.append((False, self.inconsistent_alphas))
-            for k in self.degrees:
-                for consistent, alphas in variants:
+            for k in degrees:
+                count = b.quick_meshes if self.quick else len(b.meshes) if k < 4 else 3
+                for variant, alphas in self.variants.items():
+                    if variant == "penalty" and self.quick and not b.quick_penalty_only:
+                        continue
                     for a in alphas:
-                        self.configs += [Config(b, m, k, a, consistent) for m in meshes]
+                        self.configs += [Config(b, m, k, a, variant) for m in range(count)]
 
 
 MPIRUN = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-n"]
@@ -161,7 +170,7 @@ def measure(config: Config, workdir: Path) -> dict:
     computed = result["outputs"][b.quantity]
     t = result["timings_s"]
     return {"benchmark": b.name, "mesh": b.meshes[config.mesh], "level": config.mesh, "degree": config.degree,
-            "alpha": config.alpha, "alpha_factor": config.alpha_factor, "consistent": config.consistent,
+            "alpha": config.alpha, "alpha_factor": config.alpha_factor, "variant": config.variant,
             "status": result["status"], "dofs": result["dofs"], "quantity": b.quantity,
             "computed": computed, "exact": exact, "rel_error": abs(computed - exact) / b.scale(scene),
             "newton_iterations": result["newton_iterations"], "steps": len(result["newton_iterations"]),
@@ -173,10 +182,10 @@ def measure(config: Config, workdir: Path) -> dict:
 
 # -- summaries ----------------------------------------------------------------------
 def series(runs):
-    """Runs grouped by (benchmark, degree, consistent, alpha_factor), coarse to fine."""
+    """Runs grouped by (benchmark, degree, variant, alpha_factor), coarse to fine."""
     groups = {}
     for r in runs:
-        groups.setdefault((r["benchmark"], r["degree"], r["consistent"], r["alpha_factor"]), []).append(r)
+        groups.setdefault((r["benchmark"], r["degree"], r["variant"], r["alpha_factor"]), []).append(r)
     return {k: sorted(v, key=lambda r: r["level"]) for k, v in groups.items()}
 
 
@@ -206,7 +215,7 @@ def pareto(runs):
 
 
 def _label(r):
-    return f"P{r['degree']} {'consistent' if r['consistent'] else 'penalty only'} alpha={r['alpha_factor']:g}x"
+    return f"P{r['degree']} {r['variant']} alpha={r['alpha_factor']:g}x"
 
 
 def plot_errors(runs, path, x_key, x_label, front=False):
@@ -217,12 +226,13 @@ def plot_errors(runs, path, x_key, x_label, front=False):
     import matplotlib.pyplot as plt
     names = list(dict.fromkeys(r["benchmark"] for r in runs))
     fig, axes = plt.subplots(1, len(names), figsize=(4.6 * len(names), 4.2), squeeze=False)
-    colours = {2: "tab:blue", 3: "tab:red"}
+    colours = {2: "tab:blue", 3: "tab:red", 4: "tab:green"}
+    styles = {"lagged": "o-", "symmetric": "o-", "reference": "s-", "incomplete": "^:", "penalty": "x--"}
     for ax, name in zip(axes[0], names):
         mine = [r for r in runs if r["benchmark"] == name]
-        for (_, k, consistent, af), group in series(mine).items():
+        for (_, k, variant, af), group in series(mine).items():
             x = [r[x_key] if x_key in r else r["timings_s"][x_key] for r in group]
-            ax.loglog(x, [max(r["rel_error"], 1e-16) for r in group], "o-" if consistent else "x--",
+            ax.loglog(x, [max(r["rel_error"], 1e-16) for r in group], styles.get(variant, "o-"),
                       color=colours.get(k, "k"), alpha=0.35 + 0.65 * (af == 1.0), ms=4,
                       label=_label(group[0]))
         if front:
@@ -247,26 +257,28 @@ def summary_markdown(doc) -> str:
     for b in dict.fromkeys(r["benchmark"] for r in runs):
         for tol in (1e-2, 1e-4, 1e-6):
             r = cheapest(runs, b, tol)
-            variant = "consistent" if r and r["consistent"] else "penalty only"
             lines.append(f"| {b} | {tol:g} | " + (
-                f"P{r['degree']}, {r['mesh']}, alpha {r['alpha']:g}, {variant} | {r['dofs']} | "
+                f"P{r['degree']}, {r['mesh']}, alpha {r['alpha']:g}, {r['variant']} | {r['dofs']} | "
                 f"{r['rel_error']:.1e} | {r['wall_s']:.2f} s | {sum(r['newton_iterations'])} |"
                 if r else "not reached in the sweep | | | | |"))
     lines += ["", "| benchmark | degree | variant | errors, coarse to fine | observed orders |", "|---|---|---|---|---|"]
-    for (b, k, consistent, af), group in series(runs).items():
+    for (b, k, variant, af), group in series(runs).items():
         if af != 1.0:
             continue
-        lines.append(f"| {b} | P{k} | {'consistent' if consistent else 'penalty only'} | "
+        lines.append(f"| {b} | P{k} | {variant} | "
                      + ", ".join(f"{r['rel_error']:.1e}" for r in group) + " | "
                      + ", ".join(f"{o:.2f}" for o in orders(group)) + " |")
-    lines += ["", "| benchmark | steps | Newton iterations per step, consistent, default alpha: median / max | "
-              "peak memory, finest mesh |", "|---|---|---|---|"]
+    lines += ["", "| benchmark | variant | steps | Newton iterations per step, default alpha: median / max | "
+              "peak memory, finest mesh |", "|---|---|---|---|---|"]
     for b in dict.fromkeys(r["benchmark"] for r in runs):
-        mine = [r for r in runs if r["benchmark"] == b and r["consistent"] and r["alpha_factor"] == 1.0]
-        its = sorted(i for r in mine for i in r["newton_iterations"])
-        finest = max(mine, key=lambda r: r["dofs"])
-        lines.append(f"| {b} | {finest['steps']} | {its[len(its) // 2]} / {its[-1]} | "
-                     f"{finest['peak_memory_mib']:.0f} MiB ({finest['dofs']} dofs) |")
+        for variant in ("lagged", "incomplete"):
+            mine = [r for r in runs if r["benchmark"] == b and r["variant"] == variant and r["alpha_factor"] == 1.0]
+            if not mine:
+                continue
+            its = sorted(i for r in mine for i in r["newton_iterations"])
+            finest = max(mine, key=lambda r: r["dofs"])
+            lines.append(f"| {b} | {variant} | {finest['steps']} | {its[len(its) // 2]} / {its[-1]} | "
+                         f"{finest['peak_memory_mib']:.0f} MiB ({finest['dofs']} dofs) |")
     lines += ["", "| form set | cold JIT | warm JIT (median) |", "|---|---|---|"]
     for name, jit in doc["jit"].items():
         cold = f"{jit['cold_s']:.1f} s" if jit["compiled"] else "none (in the cache already)"
@@ -387,17 +399,14 @@ def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None)
     """Run the sweep, the unused-effect and the iteration-cost studies; write the
     JSON, plots and summary to ``out``.  ``benchmarks`` (names) and ``cost_meshes``
     narrow the study (tests)."""
-    sweep = Sweep(quick=quick, consistent_alphas=(1.0,) if quick else Sweep.consistent_alphas,
-                  inconsistent_alphas=(1.0,) if quick else Sweep.inconsistent_alphas,
-                  benchmarks=benchmarks)
+    sweep = Sweep(quick=quick, variants=dict(QUICK_VARIANTS if quick else FULL_VARIANTS), benchmarks=benchmarks)
     runs, jit = [], {}
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="fibershell-bench-") as tmp:
         for n, config in enumerate(sweep.configs, start=1):
             work = Path(tmp) / f"run{n}"
             work.mkdir()
-            name = "{} P{} {}".format(config.benchmark.name, config.degree,
-                                      "consistent" if config.consistent else "penalty-only")
+            name = f"{config.benchmark.name} P{config.degree} {config.variant}"
             row = measure(config, work)
             if name not in jit:       # the first run of a form set fills the JIT cache: its JIT is the cold one
                 jit[name] = {"cold_s": row["timings_s"]["jit"], "compiled": row["compiled_forms"], "warm": []}

@@ -7,31 +7,44 @@ carries an edge Dirac ``-j nu_a nu_b delta_E`` with the normal-derivative jump
 effect whose energy ``W`` sees ``x_,ab`` (bending, torsion, in-plane bending),
 with ``P = dW/dx_,ab`` and the reference area ratio ``sqrt(det A)``:
 
-    residual_E = - int_E {sqrt(A) P} : (dj (x) nu (x) nu) ds
-                 + d/du [ int_E alpha / h 1/2 {sqrt(A) D(nu)} ({q} . j)^2 ds ] [v]
+    residual_E = - int_E {sqrt(A) P} : (dj (x) nu (x) nu) ds                 (consistency)
+                 - int_E {sqrt(A) dP[v]} : (j (x) nu (x) nu) ds             (symmetrising)
+                 + int_E alpha / h {sqrt(A) D(nu)} ({q} . j) ({q} . dj) ds   (penalty)
 
-    residual_E = - int_E {sqrt(A) P} : (dj (x) nu (x) nu) ds
-                 + int_E alpha / h {sqrt(A) D(nu)} ({q} . j) ({q} . dj) ds
-
-The first line is the consistency term: a smooth solution satisfies the
-discrete equations (it is the edge part of ``int P : delta x_,ab``).  It is
-the *incomplete* variant: the symmetrising term ``{dP[v]} : (j nu nu)`` is
-left out, so the Jacobian needs one derivative of ``P`` rather than two
-(with both, the full model's facet Jacobian was still in gcc after 980 s of
-CPU and was killed: ``shared/notes/C1-INTERIOR-PENALTY.md``).  The
-second line penalises only the jump component along the director ``q``
-(``n`` or ``c_i``) that the effect resists, with its reference-state
-stiffness ``D(nu)``: a membrane-only scene gets no edge terms at all.  The
-penalty is written as a residual, not as the derivative of
+The consistency term makes a smooth solution satisfy the discrete equations
+(it is the edge part of ``int P : delta x_,ab``).  The symmetrising term
+vanishes for it too (``j = 0``); with it the linearised operator is the
+symmetric (SIPG-type) one, *adjoint consistent*, so outputs and the L2 error
+gain orders by duality (Brenner & Sung, J. Sci. Comput. 22 (2005): h^(k+1)
+for k >= 3).  Its tangent ``dP[v]`` is taken at a linearisation state, which
+makes the variants of :data:`VARIANTS`: ``lagged`` evaluates it at a copy of
+the current state that the Jacobian does not differentiate, so the residual
+is the symmetric one while the Jacobian needs no second derivative of ``P``
+(it leaves out ``d2P[v, du] : j``, of the order of the jump: Newton keeps its
+iteration counts); ``symmetric`` differentiates it (the literal route whose
+full-model Jacobian did not compile: ``shared/notes/C1-INTERIOR-PENALTY.md``);
+``reference`` takes it at the reference state (exact for a geometrically
+linear problem); ``incomplete`` leaves it out (IIPG, energy-norm orders
+only); ``penalty`` keeps the penalty alone (inconsistent: it stalls).  The
+penalty acts only on the jump component along the director ``q`` (``n`` or
+``c_i``) that the effect resists, with its reference-state stiffness
+``D(nu)``: a membrane-only scene gets no edge terms at all.  On interior
+edges it is written as a residual, not as the derivative of
 ``alpha/2h D (q . j)^2``: that derivative would add ``(q . j)(dq[v] . j)``,
 of order ``j^2``, and the second derivatives of ``q`` to the Jacobian, the
-largest part of the edge kernels (the full two-family model compiles in 54 s
-instead of 86 s).  The Jacobian is the exact derivative of this residual.
+largest part of the edge kernels.  The Jacobian is the exact derivative of
+each residual except for ``lagged``'s one term.
 
 Boundary edges where the slope is imposed use the same terms with the
 exterior side replaced (Nitsche), for *every* director an effect resists:
 
-* clamped: the prescribed slope, ``j = (grad(u) - grad(u_D)) nu``;
+* clamped: the prescribed slope, ``j = (grad(u) - grad(u_D)) nu``.  The
+  clamp fixes the directors, not the stretch across the edge, so only
+  ``C_q = q . j`` vanishes for the exact solution: the symmetrising term is
+  ``-d lambda_q[v] C_q`` with the couple ``lambda_q`` conjugate to ``C_q``
+  (for ``n``, ``m_q (x_,nu . t_D)/|t_D|^2``, since ``n . x_,nu = 0``), and the
+  penalty is the exact derivative of ``alpha/2h D C_q^2`` (measured: pure
+  bending P3 order 2.9 with all of ``j``, 4.0 with this; docs/accuracy.md);
 * symmetry about the plane with unit normal ``e``: the mirror image.  The
   theory's edge work ``int dn . M + sum_i dc_i . Mbar_i ds`` (e:Giie) pairs
   the couples with the directors' rotations; on a symmetry plane ``x_,nu`` is
@@ -47,11 +60,46 @@ exterior side replaced (Nitsche), for *every* director an effect resists:
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Callable
+
 import ufl
 from ufl import avg, dot, grad, jump
 
 i, = ufl.indices(1)
 al, be = ufl.indices(2)
+
+# The edge-term variants, from the inconsistent baseline to the adjoint-consistent
+# (symmetric) ones; ``docs/accuracy.md`` has their orders and compile times.
+VARIANTS = {
+    "penalty": "penalty only: inconsistent, stalls (baseline for studies)",
+    "incomplete": "consistency term, no symmetrising term (IIPG): energy-norm orders only",
+    "reference": "symmetrising term with the reference-state tangent of P: adjoint consistent for the "
+                 "linearised problem about the reference",
+    "lagged": "symmetrising term with the tangent of P at the current state; the Jacobian leaves out its "
+              "derivative, an O(j) term: the discrete solution is the symmetric one",
+    "symmetric": "symmetrising term with its exact Jacobian (SIPG): second derivatives of P",
+}
+
+
+@dataclass
+class InteriorPenalty:
+    """The edge terms' settings: ``variant`` (a key of :data:`VARIANTS`), the
+    penalty factor ``alpha`` (dimensionless, a Constant), the cell size ``h``
+    (parameter length, DG0) and ``tangent(P)``: the variation ``dP[v]`` at the
+    variant's linearisation state (the symmetrising term's)."""
+    variant: str
+    alpha: object
+    h: object
+    tangent: Callable
+
+    @property
+    def consistent(self) -> bool:
+        return self.variant != "penalty"
+
+    @property
+    def symmetrised(self) -> bool:
+        return self.variant not in ("penalty", "incomplete")
 
 
 def double_force(effect, kin):
@@ -66,51 +114,85 @@ def double_force(effect, kin):
 
 
 def _consistency(P_weighted, dj, nu):
+    """``-P : (dj (x) nu (x) nu)``: the edge part of ``int P : delta x_,ab``;
+    with ``P -> dP[v]`` and ``dj -> j`` it is the symmetrising term."""
     return -P_weighted[i, al, be] * dj[i] * nu[al] * nu[be]
 
 
-def interior_edges(effect, kin, u, v, alpha, consistent: bool, dS, h):
-    """Residual (UFL 1-form in ``v``) of one second-order ``effect`` on interior
-    edges; ``h`` is the cell size (a DG0 function)."""
+def interior_edges(effect, kin, u, v, ip: InteriorPenalty, dS):
+    """Residual (UFL 1-form in ``v``) of one second-order ``effect`` on interior edges."""
     nu = ufl.FacetNormal(u.ufl_domain())
     sqrtA = kin.reference.area_ratio
     j, dj = jump(grad(u), nu), jump(grad(v), nu)
     form = 0
-    if consistent:
-        form += _consistency(avg(sqrtA * double_force(effect, kin)), dj, nu("+")) * dS
+    if ip.consistent:
+        P = double_force(effect, kin)
+        form += _consistency(avg(sqrtA * P), dj, nu("+"))
+        if ip.symmetrised:
+            form += _consistency(avg(sqrtA * ip.tangent(P)), j, nu("+"))
     penalty = 0
     for term in effect.penalties:
         q = avg(term.director)
         penalty += avg(sqrtA * term.stiffness(nu)) * dot(q, j) * dot(q, dj)
-    return form + alpha / avg(h) * penalty * dS
+    return (form + ip.alpha / avg(ip.h) * penalty) * dS
 
 
-def clamped_edge(effect, kin, u, v, u_D, alpha, consistent: bool, ds, h):
-    """Residual of ``effect`` on a clamped edge: ``x_,nu`` equals the slope of
-    the prescribed displacement ``u_D`` (a UFL 3-vector; a constant one means
-    the reference slope)."""
+def clamped_edge(effect, kin, u, v, u_D, ip: InteriorPenalty, ds):
+    """Residual of ``effect`` on a clamped edge: the directors ``q`` the effect
+    resists keep ``q . (x_,nu - t_D) = 0``, with ``t_D`` the slope of ``X + u_D``
+    (``u_D`` a UFL 3-vector; a constant one means the reference slope)."""
     nu = ufl.FacetNormal(u.ufl_domain())
     target_slope = grad(u_D) if u_D.ufl_domain() is not None else ufl.zero((3, 2))
-    return _slope_edge(effect, kin, (grad(u) - target_slope) * nu, grad(v) * nu, nu, alpha,
-                       consistent, ds, h)
+    j = (grad(u) - target_slope) * nu
+    x_nu, t_D = grad(kin.current.x) * nu, grad(kin.reference.x) * nu + target_slope * nu
+
+    def symmetrising(P):
+        # The clamp fixes directors, not the stretch across the edge, so of j only
+        # C_q = q . j vanishes for the exact solution; the symmetrising term is
+        # -d lambda_q[v] C_q with lambda_q the couple conjugate to C_q.  For q = n
+        # (n . x_,nu = 0) the consistency term -m_q n . dj equals -lambda_q dC_q at
+        # lambda_q = m_q (x_,nu . t_D) / |t_D|^2, m_q = P : (q nu nu).
+        form = 0
+        for term in effect.penalties:
+            q = term.director
+            m = P[i, al, be] * q[i] * nu[al] * nu[be]
+            if q is kin.current.n:
+                m = m * dot(x_nu, t_D) / dot(t_D, t_D)
+            form += -ip.tangent(kin.reference.area_ratio * m) * dot(q, j)
+        return form
+    # For the same reason the penalty is the exact derivative of alpha/2h D C_q^2
+    # here: j keeps an O(1) stretch part that dq[v] sees, unlike on interior edges.
+    rotation = {term.director: ip.tangent(term.director) for term in effect.penalties} \
+        if ip.variant in ("lagged", "symmetric") else {}
+    return _slope_edge(effect, kin, j, grad(v) * nu, nu, ip, 1, ds, symmetrising, rotation)
 
 
-def symmetry_edge(effect, kin, v, plane_normal, alpha, consistent: bool, ds, h):
+def symmetry_edge(effect, kin, v, plane_normal, ip: InteriorPenalty, ds):
     """Residual of ``effect`` on an edge in the symmetry plane with unit normal
     ``plane_normal`` (a 3-vector): the slope across the edge stays along the
     normal, ``Pi x_,nu = 0`` with ``Pi = I - e e``, in the directions the effect
     resists (mirror derivation in the module docstring)."""
     nu = ufl.FacetNormal(v.ufl_domain())
     Pi = ufl.Identity(3) - ufl.outer(plane_normal, plane_normal)
-    return _slope_edge(effect, kin, Pi * grad(kin.current.x) * nu, Pi * grad(v) * nu, nu, 2 * alpha,
-                       consistent, ds, h)
+    j = Pi * grad(kin.current.x) * nu                   # zero for a mirror-symmetric solution
+    symmetrising = lambda P: _consistency(kin.reference.area_ratio * ip.tangent(P), j, nu)
+    return _slope_edge(effect, kin, j, Pi * grad(v) * nu, nu, ip, 2, ds, symmetrising, {})
 
 
-def _slope_edge(effect, kin, j, dj, nu, alpha, consistent, ds, h):
+def _slope_edge(effect, kin, j, dj, nu, ip, penalty_factor, ds, symmetrising, rotation):
+    """The edge terms with ``j`` the slope mismatch, ``dj`` its variation without
+    the directors' (``rotation``: director -> ``dq[v]``, where that counts) and
+    ``symmetrising(P)`` the symmetrising term."""
     sqrtA = kin.reference.area_ratio
     form = 0
-    if consistent:
-        form += _consistency(sqrtA * double_force(effect, kin), dj, nu) * ds
-    penalty = sum(sqrtA * term.stiffness(nu) * dot(term.director, j) * dot(term.director, dj)
-                  for term in effect.penalties)
-    return form + alpha / h * penalty * ds
+    if ip.consistent:
+        P = double_force(effect, kin)
+        form += _consistency(sqrtA * P, dj, nu)
+        if ip.symmetrised:
+            form += symmetrising(P)
+    penalty = 0
+    for term in effect.penalties:
+        q = term.director
+        variation = dot(q, dj) + (dot(rotation[q], j) if q in rotation else 0)
+        penalty += sqrtA * term.stiffness(nu) * dot(q, j) * variation
+    return (form + penalty_factor * ip.alpha / ip.h * penalty) * ds

@@ -52,14 +52,14 @@ class ShellProblem:
     """Kirchhoff–Love shell over a parameter mesh.
 
     ``X_map(xi)`` is the reference map; ``degree`` the Lagrange degree (>= 2);
-    ``alpha`` the interior-penalty factor; ``consistent=False`` drops the
-    consistency term (the inconsistent penalty-only baseline).  ``multipliers``
+    ``alpha`` the interior-penalty factor; ``interior_penalty`` the edge-term
+    variant (a key of :data:`c1.VARIANTS`, or ``"auto"``: :meth:`variant`).  ``multipliers``
     scalar Lagrange-multiplier fields (degree - 1, continuous) join the
     displacement in a mixed space; they are ``self.q`` (e:constrainedW).
     """
 
     def __init__(self, mesh, facet_tags, edges: dict, X_map, degree=2, quadrature_degree=None,
-                 alpha=None, consistent=True, multipliers: int = 0):
+                 alpha=None, interior_penalty="auto", multipliers: int = 0):
         if degree < 2:
             raise ValueError("degree must be >= 2: Kirchhoff-Love kinematics need second derivatives")
         self.mesh, self.facet_tags, self.degree = mesh, facet_tags, degree
@@ -80,8 +80,12 @@ class ShellProblem:
         self.X = X_map(self.xi)
         # a Constant, so that a penalty sweep reuses the compiled forms
         self.alpha = compat.constant(mesh, 8.0 * degree ** 2 if alpha is None else alpha)
-        self.consistent = consistent
+        if interior_penalty != "auto" and interior_penalty not in c1.VARIANTS:
+            raise ValueError(f"interior_penalty must be 'auto' or one of {', '.join(c1.VARIANTS)}")
+        self.interior_penalty = interior_penalty
         self.h = compat.cell_size(mesh)
+        # linearisation states of the symmetrising terms (c1.VARIANTS), made on demand
+        self._linearisation = {}
         q = {"quadrature_degree": quadrature_degree or 2 * degree}
         self.dx = ufl.Measure("dx", domain=mesh, metadata=q)
         self.dS = ufl.Measure("dS", domain=mesh, metadata=q)
@@ -153,14 +157,45 @@ class ShellProblem:
         effect (expanded), or None if it has none: part of its support actions."""
         parts = [self._slope_edge_residual(e, *slope_edge) for slope_edge in self.slope_edges
                  if slope_edge[0].name == edge for e in self.effects if e.second_order]
-        return compat.expand(sum(parts)) if parts else None
+        return self._unlag(sum(parts)) if parts else None
 
     def _slope_edge_residual(self, effect, edge, u_D, plane_normal):
+        ip = self.edge_terms(effect)
         if plane_normal is None:
-            return c1.clamped_edge(effect, self.kin, self.u, self.v, u_D, self.alpha, self.consistent,
-                                   self.ds(edge.tag), self.h)
-        return c1.symmetry_edge(effect, self.kin, self.v, plane_normal, self.alpha, self.consistent,
-                                self.ds(edge.tag), self.h)
+            return c1.clamped_edge(effect, self.kin, self.u, self.v, u_D, ip, self.ds(edge.tag))
+        return c1.symmetry_edge(effect, self.kin, self.v, plane_normal, ip, self.ds(edge.tag))
+
+    # -- interior penalty ----------------------------------------------------
+    def variant(self, effect) -> str:
+        """The edge-term variant of ``effect`` (a key of :data:`c1.VARIANTS`).  ``auto``:
+        the symmetric ``lagged`` one from P3 on, where it gains the duality order;
+        ``incomplete`` for P2, where both converge at h^2 and it compiles faster
+        (docs/accuracy.md, "Interior-penalty variants")."""
+        if self.interior_penalty != "auto":
+            return self.interior_penalty
+        return "lagged" if self.degree >= 3 else "incomplete"
+
+    def edge_terms(self, effect) -> c1.InteriorPenalty:
+        """The interior-penalty settings of ``effect``, with the tangent ``dP[v]``
+        of its symmetrising term at the variant's linearisation state: the state
+        itself (``symmetric``), zero (``reference``) or, for ``lagged``, a stand-in
+        for the state that the Jacobian does not differentiate and that
+        :meth:`compile` then replaces by the state in both forms."""
+        variant = self.variant(effect)
+
+        def tangent(P):
+            dP = ufl.derivative(P, self.state, self.test)
+            if variant == "symmetric":
+                return dP
+            if variant not in self._linearisation:
+                self._linearisation[variant] = compat.function(self.W, f"{variant}_state")
+            return ufl.replace(dP, {self.state: self._linearisation[variant]})
+        return c1.InteriorPenalty(variant, self.alpha, self.h, tangent)
+
+    def _unlag(self, form):
+        """``form`` with the ``lagged`` stand-in replaced by the state (expanded)."""
+        expanded, lagged = compat.expand(form), self._linearisation.get("lagged")
+        return expanded if expanded is None or lagged is None else ufl.replace(expanded, {lagged: self.state})
 
     def update_boundary_values(self):
         for g, expr in self._bc_updates:
@@ -198,8 +233,7 @@ class ShellProblem:
         kin = self.kin
         form = ufl.derivative(effect.W * kin.reference.area_ratio * self.dx, self.state, self.test)
         if effect.second_order:
-            form += c1.interior_edges(effect, kin, self.u, self.v, self.alpha, self.consistent,
-                                      self.dS, self.h)
+            form += c1.interior_edges(effect, kin, self.u, self.v, self.edge_terms(effect), self.dS)
             for slope_edge in self.slope_edges:
                 form += self._slope_edge_residual(effect, *slope_edge)
         return form
@@ -214,8 +248,10 @@ class ShellProblem:
         pairs = [(e.name, self.effect_residual(e)) for e in self.effects]
         if self.external:
             pairs.append(("loads", -sum(self.external)))
-        named = [(name, compat.expand(F), compat.expand(ufl.derivative(F, self.state, self.trial)))
-                 for name, F in pairs]       # (effect, residual, Jacobian or None for dead loads)
+        # (effect, residual, Jacobian or None for dead loads); the Jacobian is taken
+        # before the lagged stand-in becomes the state (c1.VARIANTS)
+        named = [(name, self._unlag(F), self._unlag(ufl.derivative(F, self.state, self.trial)))
+                 for name, F in pairs]
         forms = [(name, f) for name, F, J in named for f in (F, J) if f is not None]
         forms += [(name, f) for name, f in extra if f is not None]
         start = time.perf_counter()

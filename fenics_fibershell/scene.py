@@ -407,7 +407,8 @@ def _validate(raw: dict, path: Path) -> Scene:
     degree = d.get("degree", int, default=2, choices=(2, 3, 4))
     d.get("quadrature_degree", int, default=2 * degree, check=positive)
     d.get("penalty", float, default=8.0 * degree ** 2, check=positive)
-    d.get("consistent", bool, default=True)
+    from .c1 import VARIANTS
+    d.get("interior_penalty", str, default="auto", choices=("auto", *VARIANTS))
     d.get("in_plane", bool, default=False)
     d.finish()
 

@@ -101,7 +101,7 @@ class Simulation:
         p = self.problem = ShellProblem(self.mesh, self.facet_tags, self.edges,
                                         reference_map(scene, self.expr, self.parameters),
                                         degree=d["degree"], quadrature_degree=d["quadrature_degree"],
-                                        alpha=d["penalty"], consistent=d["consistent"],
+                                        alpha=d["penalty"], interior_penalty=d["interior_penalty"],
                                         multipliers=len(self.multipliers))
         p.timings.mesh = mesh_time
         self.family_index = {f["name"]: k for k, f in enumerate(scene["fibres"])}

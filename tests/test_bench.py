@@ -22,7 +22,7 @@ def test_the_study_writes_its_json_plots_and_tables(study):
     for name in ("accuracy.json", "error_vs_dofs.png", "error_vs_time.png", "iteration_cost.png", "summary.md"):
         assert (out / name).stat().st_size > 0, name
     stored = json.loads((out / "accuracy.json").read_text())
-    assert len(stored["runs"]) == 2 * 2 * 3             # degree x consistency x meshes
+    assert len(stored["runs"]) == 2 * 3 * 3             # degree x variant x meshes
     assert {r["status"] for r in stored["runs"]} == {"ok"}
     assert all(r["peak_memory_mib"] > 0 and r["wall_s"] > r["timings_s"]["total"] > 0 for r in stored["runs"])
     effects = {e["variant"]: e for e in stored["unused_effect"]}
@@ -34,17 +34,20 @@ def test_the_study_writes_its_json_plots_and_tables(study):
 
 def test_scordelis_lo_converges_at_the_rates_of_the_theory(study):
     """Geometrically linear Koiter shell, free-edge deflection against the converged
-    0.3005925 on 4x4, 8x8, 16x16 quarters.  Consistent C0-IP: the expected order
-    of a smooth functional is k for the incomplete (IIPG) variant (k + 1 for the
-    symmetric one); the P2 orders must lie in [1.6, 3.4] and the P3 ones in
-    [2.5, 4.4] (docs/accuracy.md has the measured ones).  The
-    penalty-only baseline is inconsistent: its error stalls (measured P2 3.79,
-    -0.66; P3 -0.15, 0.04), the last order must stay below 0.5."""
+    0.3005925 on 4x4, 8x8, 16x16 quarters.  C0-IP orders of a smooth functional
+    (Brenner & Sung 2005; docs/accuracy.md): the adjoint-consistent ``lagged``
+    variant gains the duality order, k + 1 for P3 (measured 5.33, 4.59: the last
+    must reach 3.5); the incomplete one does not (measured P3 4.55, 2.88: the
+    last must stay below 3.2, and above 2.5); P2 lies in [1.6, 3.4] for both.
+    The penalty-only baseline is inconsistent: its error stalls (measured P2
+    3.79, -0.66; P3 -0.15, 0.04), the last order must stay below 0.5."""
     _, doc = study
     groups = bench.series(doc["runs"])
-    p2, p3 = (bench.orders(groups[("scordelis_lo", k, True, 1.0)]) for k in (2, 3))
-    assert 1.6 <= p2[-1] <= 3.4, p2
-    assert 2.5 <= p3[-1] <= 4.4, p3
+    order = {(k, v): bench.orders(groups[("scordelis_lo", k, v, 1.0)])[-1]
+             for k in (2, 3) for v in ("lagged", "incomplete", "penalty")}
+    assert order[3, "lagged"] >= 3.5, order
+    assert 2.5 <= order[3, "incomplete"] < 3.2, order
+    for v in ("lagged", "incomplete"):
+        assert 1.6 <= order[2, v] <= 3.4, order
     for k in (2, 3):
-        stalled = bench.orders(groups[("scordelis_lo", k, False, 1.0)])
-        assert stalled[-1] < 0.5, (k, stalled)
+        assert order[k, "penalty"] < 0.5, order

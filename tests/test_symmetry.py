@@ -54,13 +54,13 @@ def test_old_symmetry_edge_loses_the_whole(monkeypatch):
     """The former symmetry edge (consistency for every director, penalty on n
     only) fails the comparison, and the stability check flags its half as
     unstable: the unpenalised consistency term for c cost coercivity."""
-    def n_only(effect, kin, v, plane_normal, alpha, consistent, ds, h):
+    def n_only(effect, kin, v, plane_normal, ip, ds):
         nu = ufl.FacetNormal(v.ufl_domain())
         kept = [t for t in effect.penalties if t.director is kin.current.n]
         slope = ufl.grad(v) * nu
         form = c1._consistency(kin.reference.area_ratio * c1.double_force(effect, kin), slope, nu) * ds
         for term in kept:
-            form += alpha / h * kin.reference.area_ratio * term.stiffness(nu) * ufl.dot(
+            form += ip.alpha / ip.h * kin.reference.area_ratio * term.stiffness(nu) * ufl.dot(
                 term.director, ufl.grad(kin.current.x - kin.reference.x) * nu) * ufl.dot(term.director, slope) * ds
         return form
     whole = strip(8, True)
