@@ -54,6 +54,11 @@ class Effect:
     M0: object = None
     Mbar0: object = None
     fibre: object = None               # the family whose bbar_ab Mbar0 pairs with
+    # The edge-term variant of a scene's "auto" (c1.VARIANTS): the symmetric "lagged"
+    # one gains orders (pure bending P2 1.9 -> 4.1, P3 erratic -> 4.0); the in-plane
+    # bending terms keep "incomplete": no gain measured (the annulus agrees to 4
+    # digits) and 20% less compile time (docs/accuracy.md, "Interior-penalty variants").
+    interior_penalty: str = "lagged"
 
     @property
     def second_order(self) -> bool:
@@ -246,6 +251,7 @@ def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Eff
     couple = ufl.sym(ufl.diff(W_route, B))
     return Effect(f"fibre_{mode}[{name}]", 0.5 * beta * m ** 2,
                   [PenaltyTerm(director, lambda nu: beta * T_ref(nu) ** 2)],
+                  interior_penalty="incomplete" if mode == "geodesic" else "lagged",
                   P=beta * m * ufl.outer(director, T), fibre=fibre,
                   tau=2 * ufl.sym(ufl.diff(W_route, a)),
                   **{("Mbar0" if mode == "geodesic" else "M0"): couple})
@@ -285,6 +291,7 @@ def director_gradient_bending(kin: Kinematics, k: int, H, name: str) -> Effect:
     slope = lambda nu: [dot(L, nu) ** 2, 0.5 * dot(L, nu) * dot(C0, nu)]
     stiffness = lambda nu: sum(H[i][j] * slope(nu)[i] * slope(nu)[j] for i, j in pairs)
     return Effect(f"director_gradient[{name}]", W, [PenaltyTerm(fibre.c, stiffness)], P=P, fibre=fibre,
+                  interior_penalty="incomplete",
                   tau=ufl.zero((2, 2)), Mbar0=Mbar0)
 
 

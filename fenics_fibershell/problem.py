@@ -167,13 +167,9 @@ class ShellProblem:
 
     # -- interior penalty ----------------------------------------------------
     def variant(self, effect) -> str:
-        """The edge-term variant of ``effect`` (a key of :data:`c1.VARIANTS`).  ``auto``:
-        the symmetric ``lagged`` one from P3 on, where it gains the duality order;
-        ``incomplete`` for P2, where both converge at h^2 and it compiles faster
-        (docs/accuracy.md, "Interior-penalty variants")."""
-        if self.interior_penalty != "auto":
-            return self.interior_penalty
-        return "lagged" if self.degree >= 3 else "incomplete"
+        """The edge-term variant of ``effect`` (a key of :data:`c1.VARIANTS`); ``auto``
+        means the effect's own default, ``Effect.interior_penalty``."""
+        return effect.interior_penalty if self.interior_penalty == "auto" else self.interior_penalty
 
     def edge_terms(self, effect) -> c1.InteriorPenalty:
         """The interior-penalty settings of ``effect``, with the tangent ``dP[v]``

@@ -20,18 +20,22 @@ def test_benchmark(case):
     assert row["rel_error"] <= case.rtol, f"{row['quantity']} at t = {row['t']}: {row['rel_error']:.2e}"
 
 
-def test_pure_bending_converges_at_second_order_with_p2(tmp_path):
-    """H error of P2 on two meshes: the measured order must be 2 within 0.4
-    (measured 1.8 for 8x4 -> 16x8; the IIPG variant's L2 order for P2 is 2)."""
+@pytest.mark.parametrize("interior_penalty, lowest, highest", [("incomplete", 1.6, 2.4), ("lagged", 2.6, 3.6)])
+def test_pure_bending_p2_orders_of_both_interior_penalties(interior_penalty, lowest, highest):
+    """H error of P2 on 8x4 and 16x8.  The incomplete (IIPG) edge terms converge
+    at their L2 order 2 (measured 1.81: 2.3e-5, 6.6e-6); the default symmetric
+    ``lagged`` ones gain by duality (measured 2.96: 6.6e-7, 8.5e-8).  Each order
+    must lie in its band."""
     errors = []
     for n in (4, 8):
-        scene = scene_variant("pure_bending.toml", {"geometry.cells": [2 * n, n], "discretisation.degree": 2})
+        scene = scene_variant("pure_bending.toml", {"geometry.cells": [2 * n, n], "discretisation.degree": 2,
+                                                    "discretisation.interior_penalty": interior_penalty})
         result = Simulation(scene, comm).run()
         H = result["series"]["H"][-1]
         exact = verify.pure_bending_reference(scene, 1.0)["H"]
         errors.append(abs(H - exact) / exact)
     order = math.log(errors[0] / errors[1], 2)
-    assert 1.6 <= order <= 2.4, f"errors {errors}, order {order:.2f}"
+    assert lowest <= order <= highest, f"errors {errors}, order {order:.2f}"
 
 
 def centre_deflection(sim):
