@@ -35,11 +35,12 @@ from mpi4py import MPI
 from . import postprocess, verify
 from .scene import load, read, toml_value
 
-# This code's own P4 result (0.300592441 on 16 x 16, 0.300592452 on 32 x 32),
-# used as "converged" to measure errors below the published 0.3006's four
-# digits; not an independent reference (verify keeps the 0.3006 check).  It
-# equals the isogeometric peer's converged 0.300592 to its six digits; docs/accuracy.md.
-SCORDELIS_LO_CONVERGED = 0.3005925
+# This code's own P4 result with the symmetric edge terms (0.3005924577 on
+# 24 x 24, 0.3005924583 on 32 x 32), used as "converged" to measure errors below
+# the published 0.3006's four digits; not an independent reference (verify keeps
+# the 0.3006 check).  It equals the isogeometric peer's converged 0.300592 to its
+# six digits; docs/accuracy.md.
+SCORDELIS_LO_CONVERGED = 0.30059246
 
 
 @dataclass

@@ -201,7 +201,7 @@ def anticlastic_reference(scene, t):
 
 def scordelis_lo_reference(scene, t):
     """The published Kirchhoff-Love value 0.3006 (downwards), geometrically linear:
-    an independent reference with four digits.  (bench.py's 0.3005925 is this
+    an independent reference with four digits.  (bench.py's 0.30059246 is this
     code's own P4 result, used only to measure errors below 1e-4.)"""
     return {"w_free_edge": -0.3006 * t}
 
@@ -267,8 +267,8 @@ CASES = [
          "the same problem over the polar rectangle (e:kg2 part only)"),
     Case("pure_bending", "pure_bending.toml", pure_bending_reference, 2e-5,
          "P3 discretisation error; rates in tests/test_benchmarks.py"),
-    # 8 x 8 P3 quarter: measured 1.9e-4 below 0.3006, which has four digits
-    # (+-1.7e-4); the converged value of the discretisation is 0.3005925
+    # 8 x 8 P3 quarter: measured 1.1e-4 below 0.3006, which has four digits
+    # (+-1.7e-4); the converged value of the discretisation is 0.30059246
     # (docs/accuracy.md), so 5e-4 is what the reference can tell.
     Case("scordelis_lo", "scordelis_lo.toml", scordelis_lo_reference, 5e-4,
          "Koiter shell on the cylinder map, quarter with symmetry edges"),

@@ -34,7 +34,7 @@ def test_the_study_writes_its_json_plots_and_tables(study):
 
 def test_scordelis_lo_converges_at_the_rates_of_the_theory(study):
     """Geometrically linear Koiter shell, free-edge deflection against the converged
-    0.3005925 on 4x4, 8x8, 16x16 quarters.  C0-IP orders of a smooth functional
+    0.30059246 on 4x4, 8x8, 16x16 quarters.  C0-IP orders of a smooth functional
     (Brenner & Sung 2005; docs/accuracy.md): the adjoint-consistent ``lagged``
     variant gains the duality order, k + 1 for P3 (measured 5.33, 4.59: the last
     must reach 3.5); the incomplete one does not (measured P3 4.55, 2.88: the

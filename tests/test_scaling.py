@@ -39,12 +39,12 @@ def test_the_study_writes_its_json_plot_and_table(study):
 
 def test_every_series_gives_the_same_deflection(study):
     """Serial, 2 ranks, direct and iterative: the free-edge deflection to 1e-7
-    (the GMRES tolerance is 1e-8), and within 1e-4 of the converged 0.3005925
+    (the GMRES tolerance is 1e-8), and within 1e-4 of the converged 0.30059246
     on 16 x 16 (docs/accuracy.md): the first Newton iteration is the linear solve."""
     _, doc = study
     assert doc["agreement"] < 1e-7
     fine = [r for r in doc["runs"] if r["cells"] == 16]
-    assert all(abs(-r["w_free_edge"] / 0.3005925 - 1) < 1e-4 for r in fine)
+    assert all(abs(-r["w_free_edge"] / 0.30059246 - 1) < 1e-4 for r in fine)
 
 
 def test_bench_scale_refuses_mpirun_of_its_own(monkeypatch, capsys):
