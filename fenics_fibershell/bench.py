@@ -430,7 +430,8 @@ def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None)
             log(f"iteration cost {scene_name} {c['dofs']} dofs: iteration {c['iteration_s']:.3f} s, "
                 f"LU {c['lu_s']:.3f} s, ratio {c['iteration_over_lu']:.2f}")
     doc = {"date": time.strftime("%Y-%m-%d"), "machine": machine(),
-           "command": "fibershell bench accuracy" + (" --quick" if quick else ""),
+           "command": "fibershell bench accuracy" + (" --quick" if quick else "")
+           + (f" --benchmarks {' '.join(benchmarks)}" if benchmarks else ""),
            "runs": runs, "jit": jit, "iteration_cost": cost, "unused_effect": effects,
            "iteration_exponent": {s: fitted_exponent([c for c in cost if c["scene"] == s])
                                   for s in dict.fromkeys(c["scene"] for c in cost)},

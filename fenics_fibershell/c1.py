@@ -9,7 +9,7 @@ with ``P = dW/dx_,ab`` and the reference area ratio ``sqrt(det A)``:
 
     residual_E = - int_E {sqrt(A) P} : (dj (x) nu (x) nu) ds                 (consistency)
                  - int_E {sqrt(A) dP[v]} : (j (x) nu (x) nu) ds             (symmetrising)
-                 + int_E alpha / h {sqrt(A) D(nu)} ({q} . j) ({q} . dj) ds   (penalty)
+                 + int_E alpha / h_E {sqrt(A) D(nu)} ({q} . j) ({q} . dj) ds (penalty)
 
 The consistency term makes a smooth solution satisfy the discrete equations
 (it is the edge part of ``int P : delta x_,ab``).  The symmetrising term
@@ -85,8 +85,8 @@ VARIANTS = {
 @dataclass
 class InteriorPenalty:
     """The edge terms' settings: ``variant`` (a key of :data:`VARIANTS`), the
-    penalty factor ``alpha`` (dimensionless, a Constant), the cell size ``h``
-    (parameter length, DG0) and ``tangent(P)``: the variation ``dP[v]`` at the
+    penalty factor ``alpha`` (dimensionless, a Constant), the penalty length ``h``
+    (:func:`cell_height`) and ``tangent(P)``: the variation ``dP[v]`` at the
     variant's linearisation state (the symmetrising term's)."""
     variant: str
     alpha: object
@@ -100,6 +100,24 @@ class InteriorPenalty:
     @property
     def symmetrised(self) -> bool:
         return self.variant not in ("penalty", "incomplete")
+
+
+def cell_height(mesh):
+    """The height of a cell normal to the facet being integrated over,
+    ``2 |K| / |E| = |det J| / |J t_E|`` (parameter length, pointwise on curved cells).
+
+    It is the length of the trace inequality ``|w|_E^2 <= C |E|/|K| |w|_K^2``
+    that the penalty has to beat, so on stretched cells it follows the thin
+    direction where the cell diameter would follow the long one.  Interior
+    edges take the harmonic mean of the two cells' heights (:func:`edge_length`)."""
+    J_E = ufl.geometry.FacetJacobian(mesh)
+    return abs(ufl.geometry.JacobianDeterminant(mesh)) / ufl.sqrt(J_E[0, 0] ** 2 + J_E[1, 0] ** 2)
+
+
+def edge_length(h):
+    """Harmonic mean ``2 h+ h- / (h+ + h-)`` of the cell heights on an interior
+    edge: within a factor 2 of the smaller one, which sets the trace constant."""
+    return 2 * h("+") * h("-") / (h("+") + h("-"))
 
 
 def double_force(effect, kin):
@@ -134,7 +152,7 @@ def interior_edges(effect, kin, u, v, ip: InteriorPenalty, dS):
     for term in effect.penalties:
         q = avg(term.director)
         penalty += avg(sqrtA * term.stiffness(nu)) * dot(q, j) * dot(q, dj)
-    return (form + ip.alpha / avg(ip.h) * penalty) * dS
+    return (form + ip.alpha / edge_length(ip.h) * penalty) * dS
 
 
 def clamped_edge(effect, kin, u, v, u_D, ip: InteriorPenalty, ds):

@@ -38,8 +38,13 @@ def _bench(args) -> int:
               "(under mpirun where a configuration asks for ranks); start it without mpirun", file=sys.stderr)
         return 2
     if args.study == "accuracy":
-        from .bench import accuracy
-        doc = accuracy(args.out, quick=args.quick)
+        from .bench import BENCHMARKS, accuracy
+        unknown = sorted(set(args.benchmarks or ()) - {b.name for b in BENCHMARKS})
+        if unknown:
+            print(f"fibershell: error: unknown benchmark(s) {', '.join(unknown)}; known: "
+                  f"{', '.join(b.name for b in BENCHMARKS)}", file=sys.stderr)
+            return 2
+        doc = accuracy(args.out, quick=args.quick, benchmarks=args.benchmarks)
         print(f"wrote {args.out}/accuracy.json, summary.md and 3 plots ({doc['wall_s']:.0f} s)")
     else:
         from .scaling import scale
@@ -71,6 +76,8 @@ def main(argv=None) -> int:
     acc = bench_sub.add_parser("accuracy", help="error against dofs and time: mesh x degree x penalty x consistency")
     acc.add_argument("--quick", action="store_true",
                      help="three meshes, default penalty, the penalty-only baseline on Scordelis-Lo only")
+    acc.add_argument("--benchmarks", nargs="+", metavar="NAME",
+                     help="only these benchmarks: pure_bending, annulus, cantilever_roll, scordelis_lo (default all)")
     acc.add_argument("--out", default="results/bench-accuracy", help="output directory (replaced whole)")
     acc.set_defaults(run=_bench)
     sc = bench_sub.add_parser("scale", help="one Newton iteration (assembly, linear solve) and peak memory "

@@ -52,14 +52,15 @@ def vector_space(mesh, degree: int, dim: int = 3):
     return dolfinx.fem.VectorFunctionSpace(mesh, ("Lagrange", degree), dim=dim)
 
 
-def shell_space(mesh, degree: int, multipliers: int = 0):
+def shell_space(mesh, degree: int, multipliers=()):
     """Displacement space (3-vectors, Lagrange ``degree``), or with ``multipliers``
-    continuous scalar fields of ``degree - 1`` the mixed space ``(u, q_1, ...)``."""
+    (``(family, degree)`` pairs, family ``"Lagrange"`` or ``"DG"``) the mixed
+    space ``(u, q_1, ...)`` of the displacement and scalar multiplier fields."""
     if not multipliers:
         return vector_space(mesh, degree)
     cell = mesh.ufl_cell()
     elements = [ufl.VectorElement("Lagrange", cell, degree, dim=3)]
-    elements += [ufl.FiniteElement("Lagrange", cell, degree - 1)] * multipliers
+    elements += [ufl.FiniteElement(family, cell, k) for family, k in multipliers]
     return dolfinx.fem.FunctionSpace(mesh, ufl.MixedElement(elements))
 
 
@@ -67,6 +68,33 @@ def num_subspace_dofs(W, k: int) -> int:
     """Global number of dofs of sub-space ``k`` of a mixed space."""
     collapsed, _ = W.sub(k).collapse()
     return collapsed.dofmap.index_map.size_global * collapsed.dofmap.index_map_bs
+
+
+def owned_global_dofs(W, k: int, bcs=()) -> np.ndarray:
+    """Global indices of this rank's owned dofs of sub-space ``k`` of ``W``,
+    leaving out those that ``bcs`` constrain."""
+    fixed = np.concatenate([bc.dof_indices()[0] for bc in bcs]) if bcs else np.empty(0, np.int32)
+    local = np.setdiff1d(owned_subspace_dofs(W, k), fixed)
+    return (local + W.dofmap.index_map.local_range[0] * W.dofmap.index_map_bs).astype(np.int64)
+
+
+def gather_matrix(A, comm):
+    """A PETSc matrix as a SciPy CSR matrix on rank 0 (None elsewhere)."""
+    import scipy.sparse
+    first, last = A.getOwnershipRange()
+    indptr, indices, values = A.getValuesCSR()
+    rows = np.repeat(np.arange(first, last), np.diff(indptr))
+    parts = comm.gather((rows, indices, values), root=0)
+    if comm.rank:
+        return None
+    rows, cols, vals = (np.concatenate(p) for p in zip(*parts))
+    return scipy.sparse.csr_matrix((vals, (rows, cols)), shape=A.getSize())
+
+
+def gather_indices(indices, comm) -> np.ndarray | None:
+    """Owned global indices of every rank, sorted, on rank 0 (None elsewhere)."""
+    parts = comm.gather(indices, root=0)
+    return np.sort(np.concatenate(parts)) if comm.rank == 0 else None
 
 
 def scalar_space(mesh, degree: int, family: str = "Lagrange"):
@@ -77,21 +105,6 @@ def scalar_space(mesh, degree: int, family: str = "Lagrange"):
 def dof_coordinates(function):
     """Parameter coordinates ``(n, 2)`` of the nodes of a (vector) Lagrange function."""
     return function.function_space.tabulate_dof_coordinates()[:, :2]
-
-
-def cell_size(mesh):
-    """Cell diameters (parameter space) as a DG0 function: ``ufl.CellDiameter``
-    is only implemented for affine cells in this UFL, and gmsh meshes are curved."""
-    tdim = mesh.topology.dim
-    index_map = mesh.topology.index_map(tdim)
-    cells = np.arange(index_map.size_local + index_map.num_ghosts, dtype=np.int32)
-    dofmap = mesh.geometry.dofmap
-    x = mesh.geometry.x
-    corners = np.array([x[dofmap.links(c)[:3]] for c in cells])          # (cells, 3, 3)
-    edges = corners[:, [1, 2, 0]] - corners
-    h = function(scalar_space(mesh, 0, "DG"), "cell_size")
-    h.x.array[:] = np.linalg.norm(edges, axis=2).max(axis=1)
-    return h
 
 
 def sample_points(mesh) -> np.ndarray:
@@ -402,6 +415,18 @@ def assign_vector(function, x) -> None:
     """Copy PETSc vector ``x`` into ``function`` and update its ghosts."""
     x.copy(function.vector)
     function.vector.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+
+
+def owned_subspace_dofs(W, k: int) -> np.ndarray:
+    """Local indices of this rank's owned dofs of sub-space ``k`` of ``W``."""
+    local = np.asarray(W.sub(k).collapse()[1], dtype=np.int32)
+    return local[local < W.dofmap.index_map.size_local * W.dofmap.index_map_bs]
+
+
+def max_abs_difference(x, function, dofs, comm) -> float:
+    """``max |x - function|`` over the local ``dofs`` of PETSc vector ``x`` and all ranks."""
+    local = np.max(np.abs(x.getArray(readonly=True)[dofs] - function.x.array[dofs]), initial=0.0)
+    return comm.allreduce(float(local), op=MPI.MAX)
 
 
 def fill(function, value: float) -> None:

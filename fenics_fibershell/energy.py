@@ -59,6 +59,8 @@ class Effect:
     # bending terms keep "incomplete": no gain measured (the annulus agrees to 4
     # digits) and 20% less compile time (docs/accuracy.md, "Interior-penalty variants").
     interior_penalty: str = "lagged"
+    quadrature_degree: int | None = None   # of the cell integral; None: the discretisation's
+
 
     @property
     def second_order(self) -> bool:
@@ -67,6 +69,13 @@ class Effect:
 
 # --- declarations: the scene's view of each term --------------------------------
 REQUIRED = object()
+
+
+class TermError(ValueError):
+    """A builder's objection to its scene entry: ``key`` names the entry's key."""
+    def __init__(self, key: str, message: str):
+        super().__init__(message)
+        self.key = key
 
 
 @dataclass(frozen=True)
@@ -91,7 +100,8 @@ class Term:
     """An energy term as a scene names it: its keys, the stiffnesses whose all
     being 0 switches it off (never built, never compiled), a one-line
     description, its builder ``build(model, entry) -> [Effect]`` and, for
-    terms with Lagrange multipliers, the families that get a multiplier field."""
+    terms with Lagrange multipliers, ``multipliers(entry, degree)``: the families
+    that get a multiplier field and its element, ``[(family, (element family, degree))]``."""
     name: str
     description: str
     keys: dict
@@ -107,9 +117,11 @@ TERMS: dict[str, Term] = {}
 def declare(name: str, description: str, keys: dict, switch=(), multipliers=None, check=None):
     """Register the decorated ``build(model, entry)`` as scene term ``name``.
 
-    ``model`` gives ``kin``, ``value(v)`` (a scene number or expression as UFL),
+    ``model`` gives ``kin``, ``degree`` (of the displacement), ``number(v)`` (a
+    scene stiffness as a float), ``value(v)`` (a scene number or expression as UFL),
     ``fibres(names)`` (``[(name, Fibre)]``), ``family(name)`` (its index) and
-    ``multiplier(name)`` (its field); ``entry`` is the validated scene table."""
+    ``multiplier(name)`` (its field) and ``multiplier_anchor(name)`` (its proximal
+    anchor, :func:`inextensibility_multiplier`); ``entry`` is the validated scene table."""
     def register(build):
         TERMS[name] = Term(name, description, keys, tuple(switch), build, multipliers, check)
         return build
@@ -343,15 +355,74 @@ def inextensibility_penalty(fibre: Fibre, penalty, name: str) -> Effect:
                   tau=2 * penalty * (fibre.Lambda - 1) * ufl.outer(fibre.L_alpha, fibre.L_alpha))
 
 
-def inextensibility_multiplier(fibre: Fibre, q, name: str) -> Effect:
+# The proximal step of the multipliers, in units of the augmentation r: each anchor
+# move shrinks the constraint residual by about 1/(1 + PROXIMAL_FACTOR) (the
+# fibres' stiffness is r), while the tangent's multiplier block -1/(PROXIMAL_FACTOR r)
+# stays far from singular.
+PROXIMAL_FACTOR = 30.0
+
+
+def inextensibility_multiplier(fibre: Fibre, q, name: str, augmentation=None, anchor=None,
+                               quadrature_degree=None) -> Effect:
     """Inextensibility by a Lagrange multiplier ``q g`` (e:constrainedW);
-    ``q`` is the multiplier field (force/length), ``g = Lambda - 1``."""
-    return Effect(f"inextensible[{name}]", q * (fibre.Lambda - 1),
-                  tau=2 * q * ufl.outer(fibre.L_alpha, fibre.L_alpha))   # (e:constrainedW_stress)
+    ``q`` is the multiplier field (force/length), ``g = Lambda - 1``.
+
+    With an ``augmentation`` ``r`` (force/length) the density is the proximal
+    augmented Lagrangian ``q g + r/2 g^2 - (q - qbar)^2 / (2 s r)`` (``s`` =
+    :data:`PROXIMAL_FACTOR`) about the
+    multiplier ``anchor`` ``qbar``, which the solver moves to ``q`` until they
+    agree (:class:`solver.LoadStepper`): then the weak constraint holds exactly,
+    as without ``r``, and ``r/2 g^2`` (zero where ``g`` vanishes pointwise)
+    stiffens the fibres between the points where the weak constraint holds.
+    The proximal term keeps the saddle-point tangent regular even where ``q`` is
+    not determined (fibres held at both ends: their tension does no work), so
+    such modes stay at the anchor's value."""
+    g = fibre.Lambda - 1
+    W, tension = q * g, q
+    if augmentation is not None:
+        W += 0.5 * augmentation * g ** 2 - (q - anchor) ** 2 / (2 * PROXIMAL_FACTOR * augmentation)
+        tension = q + augmentation * g
+    return Effect(f"inextensible[{name}]", W, tau=2 * tension * ufl.outer(fibre.L_alpha, fibre.L_alpha),
+                  quadrature_degree=quadrature_degree)   # (e:constrainedW_stress)
 
 
-def _multiplier_families(e):
-    return e["fibres"] if e["method"] == "multiplier" else []
+# `augmentation = "auto"`: r = AUTO_AUGMENTATION x the largest in-plane modulus of
+# the scene's other terms.  Larger r keeps the fibres closer to inextensible
+# between the multiplier nodes but shrinks Newton's reach and, where fibre
+# tensions are not determined, lets round-off into them (docs/hard-cases.md).
+AUTO_AUGMENTATION = 100.0
+
+
+def augmentation_of(model, e) -> float:
+    """The augmentation ``r`` (force/length) of an ``inextensible`` entry ``e``."""
+    if e["augmentation"] != "auto":
+        return model.number(e["augmentation"])
+    moduli = [model.number(v) for entry in model.scene["energy"] if entry["term"] != "inextensible"
+              for key, spec in TERMS[entry["term"]].keys.items() if spec.units == STIFFNESS
+              for v in [entry.get(key)] if isinstance(v, (int, float)) or v in model.scene["parameters"]]
+    if not moduli or max(moduli) == 0.0:
+        raise TermError("augmentation", "\"auto\" needs another term with an in-plane modulus (force/length) "
+                        "to scale from: give the augmentation r (force/length)")
+    return AUTO_AUGMENTATION * max(moduli)
+
+
+# Multiplier spaces of `inextensible`: (family, degree) from the displacement degree k
+MULTIPLIER_SPACES = {"P(k-1)": lambda k: ("Lagrange", k - 1), "P(k)": lambda k: ("Lagrange", k),
+                     "DG0": lambda k: ("DG", 0), "DG1": lambda k: ("DG", 1)}
+
+
+def _multiplier_fields(e, degree):
+    if e["method"] != "multiplier":
+        return []
+    return [(name, MULTIPLIER_SPACES[e["multiplier"]](degree)) for name in e["fibres"]]
+
+
+def constraint_quadrature(e, degree):
+    """Quadrature degree of the constraint: ``None`` (the discretisation's) or, for
+    ``quadrature = "reduced"``, the lowest exact for ``q dg`` on affine cells."""
+    if e["quadrature"] == "full":
+        return None
+    return MULTIPLIER_SPACES[e["multiplier"]](degree)[1] + degree - 1
 
 
 def _penalty_given(e):
@@ -360,12 +431,26 @@ def _penalty_given(e):
     return None
 
 
-@declare("inextensible", "`q (Lambda - 1)` with a multiplier field `q` per family (e:constrainedW; P(k-1), mixed "
-         "with `u`), or `penalty/2 (Lambda - 1)^2`",
+@declare("inextensible", "`q g` with `g = Lambda - 1` and a multiplier field `q` per family (e:constrainedW; "
+         "mixed with `u`), with `r > 0` the proximal augmented Lagrangian `q g + r/2 g^2 - (q - qbar)^2/(60 r)`; "
+         "or `penalty/2 g^2`",
          {"fibres": FAMILIES, "method": Key(("multiplier", "penalty"), "multiplier"),
+          "multiplier": Key(tuple(MULTIPLIER_SPACES), "P(k-1)", doc="the multiplier space: continuous Lagrange "
+                            "of degree k-1 or k (k = `discretisation.degree`), or discontinuous of degree 0 or 1"),
+          "quadrature": Key(("full", "reduced"), "full", doc="`reduced`: the constraint integrated with the lowest "
+                            "rule exact for `q dg` on affine cells"),
+          "augmentation": Key("stiffness", "auto", STIFFNESS, "`r`, for `method = \"multiplier\"`: `auto` "
+                              "= 100 x the largest in-plane modulus of the other terms, 0 = the plain multiplier"),
           "penalty": Key("stiffness", 0.0, STIFFNESS, "for `method = \"penalty\"`, > 0")},
-         multipliers=_multiplier_families, check=_penalty_given)
+         multipliers=_multiplier_fields, check=_penalty_given)
 def _inextensible_term(model, e):
     if e["method"] == "multiplier":
-        return [inextensibility_multiplier(f, model.multiplier(n), n) for n, f in model.fibres(e["fibres"])]
+        quadrature = constraint_quadrature(e, model.degree)
+        if augmentation_of(model, e) == 0.0:
+            return [inextensibility_multiplier(f, model.multiplier(n), n, quadrature_degree=quadrature)
+                    for n, f in model.fibres(e["fibres"])]
+        r = augmentation_of(model, e)
+        return [inextensibility_multiplier(f, model.multiplier(n), n, model.value(r),
+                                           model.multiplier_anchor(n, PROXIMAL_FACTOR * r), quadrature)
+                for n, f in model.fibres(e["fibres"])]
     return [inextensibility_penalty(f, model.value(e["penalty"]), n) for n, f in model.fibres(e["fibres"])]

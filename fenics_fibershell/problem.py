@@ -12,6 +12,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 
+import numpy as np
 import ufl
 
 from . import c1, compat, jit, stability
@@ -54,12 +55,12 @@ class ShellProblem:
     ``X_map(xi)`` is the reference map; ``degree`` the Lagrange degree (>= 2);
     ``alpha`` the interior-penalty factor; ``interior_penalty`` the edge-term
     variant (a key of :data:`c1.VARIANTS`, or ``"auto"``: :meth:`variant`).  ``multipliers``
-    scalar Lagrange-multiplier fields (degree - 1, continuous) join the
-    displacement in a mixed space; they are ``self.q`` (e:constrainedW).
+    are the elements ``(family, degree)`` of scalar Lagrange-multiplier fields that
+    join the displacement in a mixed space; they are ``self.q`` (e:constrainedW).
     """
 
     def __init__(self, mesh, facet_tags, edges: dict, X_map, degree=2, quadrature_degree=None,
-                 alpha=None, interior_penalty="auto", multipliers: int = 0):
+                 alpha=None, interior_penalty="auto", multipliers=()):
         if degree < 2:
             raise ValueError("degree must be >= 2: Kirchhoff-Love kinematics need second derivatives")
         self.mesh, self.facet_tags, self.degree = mesh, facet_tags, degree
@@ -75,6 +76,8 @@ class ShellProblem:
             self.u, self.v, self.q = parts[0], tests[0], list(parts[1:])
         else:
             self.u, self.v, self.q = self.state, self.test, []
+        self.anchor = None             # the proximal multipliers' anchor state, made on demand
+        self._proximal_steps = {}      # multiplier index -> proximal step (force/length)
         self.t = compat.constant(mesh, 0.0)
         self.xi = ufl.SpatialCoordinate(mesh)
         self.X = X_map(self.xi)
@@ -83,7 +86,7 @@ class ShellProblem:
         if interior_penalty != "auto" and interior_penalty not in c1.VARIANTS:
             raise ValueError(f"interior_penalty must be 'auto' or one of {', '.join(c1.VARIANTS)}")
         self.interior_penalty = interior_penalty
-        self.h = compat.cell_size(mesh)
+        self.h = c1.cell_height(mesh)
         # linearisation states of the symmetrising terms (c1.VARIANTS), made on demand
         self._linearisation = {}
         q = {"quadrature_degree": quadrature_degree or 2 * degree}
@@ -105,6 +108,25 @@ class ShellProblem:
         JIT signature."""
         self.kin = Kinematics(self.X, self.u, directions, hessian_variable=hessian_variable)
         return self.kin
+
+    def multiplier_anchor(self, k: int, step: float):
+        """The anchor ``qbar`` of multiplier ``k`` for a proximal augmented Lagrangian
+        with proximal ``step`` (force/length; :func:`energy.inextensibility_multiplier`):
+        a copy of the state whose multiplier part the load stepper moves to the
+        solution's until they agree (:meth:`move_anchor`)."""
+        if self.anchor is None:
+            self.anchor = compat.function(self.W, "multiplier_anchor")
+        self._proximal_steps[k] = min(step, self._proximal_steps.get(k, step))
+        return ufl.split(self.anchor)[k + 1]
+
+    def move_anchor(self, x) -> float:
+        """Set the proximal anchor to the state ``x`` (a PETSc vector); returns the
+        largest ``|q - qbar| / step`` over the multipliers and ranks: the weak
+        constraint's residual (a strain) before the move."""
+        change = max(compat.max_abs_difference(x, self.anchor, compat.owned_subspace_dofs(self.W, k + 1),
+                                               self.mesh.comm) / step for k, step in self._proximal_steps.items())
+        compat.assign_vector(self.anchor, x)
+        return change
 
     def add_effect(self, effect):
         self.effects.append(effect)
@@ -227,7 +249,8 @@ class ShellProblem:
     def effect_residual(self, effect):
         """Residual 1-form of one effect: cell part plus, if it sees ``x_,ab``, its edge terms."""
         kin = self.kin
-        form = ufl.derivative(effect.W * kin.reference.area_ratio * self.dx, self.state, self.test)
+        dx = self.dx if effect.quadrature_degree is None else self.dx(degree=effect.quadrature_degree)
+        form = ufl.derivative(effect.W * kin.reference.area_ratio * dx, self.state, self.test)
         if effect.second_order:
             form += c1.interior_edges(effect, kin, self.u, self.v, self.edge_terms(effect), self.dS)
             for slope_edge in self.slope_edges:

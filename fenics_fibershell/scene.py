@@ -292,6 +292,8 @@ def _energy_entry(path, k, raw_e, expr, families) -> dict:
         required, default = spec.default is REQUIRED, None if spec.default is REQUIRED else spec.default
         if kind in ("stiffness", "length"):
             value = e.get(key, (int, float, str), required=required, default=default, check=nonneg)
+            if value == "auto" and spec.default == "auto":      # the term chooses (its Key doc says how)
+                continue
             if isinstance(value, str):
                 if value not in expr.parameters:
                     raise SceneError(path, name, f"must be a number or the name of a [parameters] entry, "
@@ -325,7 +327,8 @@ def _energy_entry(path, k, raw_e, expr, families) -> dict:
         else:
             e.get(key, str, default=default, required=required, choices=kind)
     if term.check is not None:
-        numbers = {key: stiffness_value(v, expr.parameters) if term.keys[key].kind in ("stiffness", "length") else v
+        numbers = {key: stiffness_value(v, expr.parameters)
+                   if term.keys[key].kind in ("stiffness", "length") and v != "auto" else v
                    for key, v in eo.items() if key in term.keys}
         problem = term.check(numbers)
         if problem:

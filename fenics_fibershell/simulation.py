@@ -19,7 +19,7 @@ from . import compat, geometry, postprocess
 from .kinematics import direction_at_angle
 from .problem import ShellProblem
 from .solver import LoadStepper, StepFailed
-from .energy import TERMS
+from .energy import TERMS, TermError
 from .outputs import Outputs
 from .scene import EDGE_COMPONENTS, Expressions, Scene, SceneError
 
@@ -94,15 +94,16 @@ class Simulation:
         self.expr = Expressions(scene.path, scene["parameters"])
         # the parameters as Constants: changing one never recompiles a form
         self.parameters = {k: compat.constant(self.mesh, v) for k, v in scene["parameters"].items()}
-        # one Lagrange multiplier field per family of a term that asks for them
-        self.multipliers = {name: k for k, name in enumerate(
-            name for e in scene["energy"] if TERMS[e["term"]].multipliers and not switched_off(e, scene["parameters"])
-            for name in TERMS[e["term"]].multipliers(e))}
+        # one Lagrange multiplier field per family of a term that asks for them:
+        # family name -> (index, element)
+        fields = [field for e in scene["energy"] if TERMS[e["term"]].multipliers
+                  and not switched_off(e, scene["parameters"]) for field in TERMS[e["term"]].multipliers(e, d["degree"])]
+        self.multipliers = {name: (k, element) for k, (name, element) in enumerate(fields)}
         p = self.problem = ShellProblem(self.mesh, self.facet_tags, self.edges,
                                         reference_map(scene, self.expr, self.parameters),
                                         degree=d["degree"], quadrature_degree=d["quadrature_degree"],
                                         alpha=d["penalty"], interior_penalty=d["interior_penalty"],
-                                        multipliers=len(self.multipliers))
+                                        multipliers=[element for _, element in self.multipliers.values()])
         p.timings.mesh = mesh_time
         self.family_index = {f["name"]: k for k, f in enumerate(scene["fibres"])}
         self._check_directions()
@@ -112,7 +113,11 @@ class Simulation:
             if switched_off(entry, scene["parameters"]):
                 self.skipped.append(f"energy[{k}] ({entry['term']})")
                 continue
-            for effect in TERMS[entry["term"]].build(self, entry):
+            try:
+                effects = TERMS[entry["term"]].build(self, entry)
+            except TermError as e:
+                raise SceneError(scene.path, f"energy[{k}].{e.key}", str(e)) from None
+            for effect in effects:
                 p.add_effect(effect)
         if not p.effects:
             raise SceneError(scene.path, "energy", "every energy term has zero stiffness: nothing to solve")
@@ -157,6 +162,11 @@ class Simulation:
     def kin(self):
         return self.problem.kin
 
+    @property
+    def degree(self) -> int:
+        """The displacement's Lagrange degree."""
+        return self.problem.degree
+
     def family(self, name) -> int:
         return self.family_index[name]
 
@@ -164,9 +174,17 @@ class Simulation:
         """``[(name, Fibre)]`` of the named families."""
         return [(n, self.problem.kin.fibres[self.family_index[n]]) for n in names]
 
+    def number(self, v) -> float:
+        """A scene stiffness (a number or the name of a ``[parameters]`` entry) as a float."""
+        return float(self.scene["parameters"][v]) if isinstance(v, str) else float(v)
+
     def multiplier(self, name):
         """The Lagrange-multiplier field of family ``name``."""
-        return self.problem.q[self.multipliers[name]]
+        return self.problem.q[self.multipliers[name][0]]
+
+    def multiplier_anchor(self, name, step):
+        """The proximal anchor of family ``name``'s multiplier (:meth:`ShellProblem.multiplier_anchor`)."""
+        return self.problem.multiplier_anchor(self.multipliers[name][0], step)
 
     def _boundary(self):
         p = self.problem

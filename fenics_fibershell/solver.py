@@ -27,6 +27,11 @@ SNES_OPTIONS = {
     "snes_rtol": 1e-10, "snes_atol": 1e-12, "snes_stol": 1e-11, "snes_max_it": 25,
 }
 
+# Proximal multipliers (energy.inextensibility_multiplier): the anchor follows
+# the solution until the weak constraint's residual |q - qbar| / step is below
+# PROXIMAL_TOL (a strain), in at most PROXIMAL_MAX_UPDATES further Newton solves.
+PROXIMAL_TOL, PROXIMAL_MAX_UPDATES = 1e-12, 50
+
 # The linear solver of each Newton iteration, by the scene's `solver.linear_solver`
 # (docs/scaling.md has the measurements behind the choice).
 LINEAR_SOLVERS = {
@@ -210,21 +215,44 @@ class LoadStepper:
         compat.ghost_update(guess)
 
     def _solve_at(self, t, guess) -> tuple[bool, int, int]:
-        """Newton at load ``t`` from ``guess``: (converged, Newton iterations, Krylov iterations)."""
+        """Newton at load ``t`` from ``guess``: (converged, Newton iterations, Krylov iterations).
+
+        With proximal multipliers (``problem.anchor``) Newton is repeated with the
+        anchor moved to the last solution until the multipliers stop changing
+        (:data:`PROXIMAL_TOL`): the weak constraint then holds as exactly as
+        Newton solves.  The Newton iterations of every solve are counted."""
         p = self.problem
         p.t.value = t
         p.update_boundary_values()
         guess.copy(self.x)
         compat.set_bc_values(self.x, p.bcs)
+        # The anchor starts from the last converged multipliers, never from the guess:
+        # where q is not determined (forces that do no work) the anchor is what fixes it.
+        anchor = compat.petsc_vector(p.anchor).copy() if p.anchor is not None else None
+        ok, its, linear_its = self._newton()
+        for _ in range(PROXIMAL_MAX_UPDATES if p.anchor is not None else 0):
+            if not ok or p.move_anchor(self.x) <= PROXIMAL_TOL:
+                break
+            ok, more, more_linear = self._newton()
+            its, linear_its = its + more, linear_its + more_linear
+        else:
+            ok = ok and p.anchor is None
+        if ok:
+            compat.assign_vector(p.state, self.x)
+        elif anchor is not None:
+            compat.assign_vector(p.anchor, anchor)
+        if anchor is not None:
+            anchor.destroy()
+        return ok, its, linear_its
+
+    def _newton(self) -> tuple[bool, int, int]:
+        p = self.problem
         start, assembly_before = time.perf_counter(), p.timings.assembly
         self.snes.solve(None, self.x)
         # the linear solves: SNES time less the assembly done in its callbacks
         p.timings.solve += time.perf_counter() - start - (p.timings.assembly - assembly_before)
         reason, its = self.snes.getConvergedReason(), self.snes.getIterationNumber()
-        finite = np.isfinite(self.snes.getFunctionNorm())
-        ok = reason > 0 and finite
-        if ok:
-            compat.assign_vector(p.state, self.x)
+        ok = reason > 0 and np.isfinite(self.snes.getFunctionNorm())
         return ok, its, self.snes.getLinearSolveIterations()
 
     def run(self, on_step=None):

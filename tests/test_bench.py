@@ -51,3 +51,14 @@ def test_scordelis_lo_converges_at_the_rates_of_the_theory(study):
         assert 1.6 <= order[2, v] <= 3.4, order
     for k in (2, 3):
         assert order[k, "penalty"] < 0.5, order
+
+
+def test_unknown_benchmark_is_a_clear_error(tmp_path, capsys):
+    """``--benchmarks`` with a name the sweep does not have: exit 2, one line, nothing written."""
+    from mpi4py import MPI
+    from fenics_fibershell import cli
+    out = tmp_path / "out"
+    assert cli.main(["bench", "accuracy", "--benchmarks", "roll_up", "--out", str(out)]) == 2
+    assert not out.exists()
+    if MPI.COMM_WORLD.size == 1:
+        assert "unknown benchmark(s) roll_up" in capsys.readouterr().err

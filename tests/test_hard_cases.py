@@ -111,21 +111,20 @@ def bias_study():
 @pytest.fixture(scope="module")
 def bias_runs():
     """Bias extension to gamma = 39.7 degrees (pin-jointed net), inextensible
-    fibres, on 8 x 16 and 12 x 24 cells, with and without in-plane bending."""
+    fibres (P1 multipliers, the scene's augmentation r = 1e4 eps_a): with in-plane
+    bending on 8 x 16 cells, without it on 8 x 16 and 16 x 32."""
     study = bias_study()
-    return study, {(beta, cells): study.run_case(cells, beta)[0] for beta in (1e-4, 0.0) for cells in (8, 12)}
+    return study, {(beta, cells): study.run_case(cells, beta)[0] for beta, cells in ((1e-4, 8), (0.0, 8), (0.0, 16))}
 
 
-@pytest.mark.parametrize("beta_g", [1e-4, 0.0])
-def test_bias_extension_converges_at_every_step_without_nan(bias_runs, beta_g):
+def test_bias_extension_converges_at_every_step_without_nan(bias_runs):
     _, runs = bias_runs
-    for cells in (8, 12):
-        r = runs[(beta_g, cells)]
-        assert r["status"] == "ok" and r["finite"], (beta_g, cells)
+    for key, r in runs.items():
+        assert r["status"] == "ok" and r["finite"], key
         # the angle energy stiffens with the shear: the force grows along the whole path
-        assert all(np.isfinite(r["force"])) and np.all(np.diff(r["force"]) > 0), r["force"]
-        if beta_g == 0.0:                       # not a single failed Newton attempt
-            assert len(r["steps"]) == 16, r["steps"]
+        assert all(np.isfinite(r["force"])) and np.all(np.diff(r["force"]) > 0), (key, r["force"])
+        if key[0] == 0.0:                       # not a single failed Newton attempt
+            assert len(r["steps"]) == 16, (key, r["steps"])
 
 
 def test_bias_extension_with_stiff_extensible_fibres(bias_runs):
@@ -146,30 +145,34 @@ def test_bias_extension_with_stiff_extensible_fibres(bias_runs):
 
 
 def test_bias_extension_three_zones_and_the_pin_jointed_net(bias_runs):
-    """Zones A, B, C shear by gamma, gamma/2 and 0 (measured B/A = 0.493-0.498,
-    |C| < 0.4 deg).  Without in-plane bending the central zone approaches the net's
-    39.67 degrees as h -> 0 at first order (35.40, 36.54, 37.21 degrees on h = 1/8,
-    1/12, 1/16); the linear extrapolation from h = 1/8 and 1/12 lands at 38.8, within
-    3% of the net."""
+    """Zones A, B, C shear by gamma, gamma/2 and 0.  Without in-plane bending the
+    crossed cells' edges run along the zone boundaries, the net lies in the
+    discrete space and the augmented constraint finds it: zone A 0.085% and 0.17%
+    below the net's 39.67 degrees on 8 x 16 and 16 x 32 (the error is set by r,
+    not h: docs/hard-cases.md), B / A = 0.49996 and 0.50023, the force the same to
+    0.1%, and no fibre stretched by more than 6e-4 (the plain multiplier: 35.40
+    degrees on 8 x 16, fibres stretched by up to 62%).  With beta_g = 1e-4 zone A
+    shears more than the net (48.97 degrees): see test_bias_extension_transition_width."""
     study, runs = bias_runs
+    net = study.pin_jointed_shear(0.28)
     for (beta, cells), r in runs.items():
         z = {k: abs(v) for k, v in r["zones"].items()}
-        assert abs(z["B"] / z["A"] - 0.5) < 0.02, (beta, cells, z)
-        assert z["C"] < 0.02 * z["A"], (beta, cells, z)
-    coarse, fine = (abs(runs[(0.0, c)]["zones"]["A"]) for c in (8, 12))
-    extrapolated = fine + (fine - coarse) * (1 / 12) / (1 / 8 - 1 / 12)
-    net = study.pin_jointed_shear(0.28)
-    assert coarse < fine < net
-    assert abs(extrapolated / net - 1) < 0.03
+        assert abs(z["B"] / z["A"] - 0.5) < 2e-3, (beta, cells, z)
+        assert z["C"] < 0.05, (beta, cells, z)
+    coarse, fine = runs[(0.0, 8)], runs[(0.0, 16)]
+    assert abs(abs(coarse["zones"]["A"]) / net - 1) < 2e-3
+    assert abs(abs(fine["zones"]["A"]) / net - 1) < 5e-3
+    assert abs(fine["force"][-1] / coarse["force"][-1] - 1) < 5e-3
+    for r in (coarse, fine):
+        assert max(z["max"] for z in r["stretch"].values()) < 1e-3, r["stretch"]
 
 
 def test_bias_extension_transition_width(bias_runs):
-    """In-plane bending beta_g = 1e-4 gives the A-B boundary a width of its own:
-    0.206 and 0.191 on h = 1/8 and 1/12 (0.190 and 0.183 on 1/16 and 1/24, see
-    docs/hard-cases.md).  Without it the width follows the mesh: about one cell
-    (0.121, 0.083; ratio 0.69 for h ratio 0.67)."""
+    """In-plane bending beta_g = 1e-4 gives the A-B boundary a width of its own,
+    0.225 of the sheet width on 8 x 16 (0.19 and 0.18 on 12 x 24 and 16 x 32,
+    docs/hard-cases.md); without it the boundary is a kink on a mesh line,
+    narrower than a cell (0.0244 = 0.20 h, 0.0085 = 0.14 h)."""
     _, runs = bias_runs
-    w = {(beta, cells): runs[(beta, cells)]["width"] for beta, cells in runs}
-    assert abs(w[(1e-4, 12)] / w[(1e-4, 8)] - 1) < 0.1
-    assert abs(w[(0.0, 12)] / w[(0.0, 8)] - 8 / 12) < 0.1
-    assert w[(0.0, 12)] < 0.5 * w[(1e-4, 12)]
+    assert 0.17 < runs[(1e-4, 8)]["width"] < 0.25
+    for cells in (8, 16):
+        assert runs[(0.0, cells)]["width"] < 0.25 / cells

@@ -24,6 +24,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import ufl
 from mpi4py import MPI
 
 from fenics_fibershell import postprocess
@@ -60,17 +61,29 @@ def zones(xi, margin=MARGIN):
     return label
 
 
-def samples(sim, lattice=8):
-    """Reference points, current positions and shear angle (degrees), all ranks."""
-    xi, v = postprocess.evaluate(sim.mesh, {"gamma": sim.kin.shear_angle(0, 1), "x": sim.kin.current.x},
-                                 points=postprocess.triangle_lattice(lattice))
-    return (postprocess.gather(comm, xi), postprocess.gather(comm, v["x"]),
-            np.degrees(postprocess.gather(comm, v["gamma"])))
+def samples(sim, lattice=8, stretch=False):
+    """Reference points, current positions and shear angle (degrees), all ranks;
+    with ``stretch`` also ``|Lambda_i - 1|`` of both families, shape ``(m, 2)``."""
+    fields = {"gamma": sim.kin.shear_angle(0, 1), "x": sim.kin.current.x}
+    if stretch:
+        fields["g"] = ufl.as_vector([abs(f.Lambda - 1) for f in sim.kin.fibres])
+    xi, v = postprocess.evaluate(sim.mesh, fields, points=postprocess.triangle_lattice(lattice))
+    out = (postprocess.gather(comm, xi), postprocess.gather(comm, v["x"]),
+           np.degrees(postprocess.gather(comm, v["gamma"])))
+    return out + (postprocess.gather(comm, v["g"]),) if stretch else out
 
 
 def zone_means(xi, gamma):
     label = zones(xi)
     return {z: float(np.mean(gamma[label == z])) for z in "ABC"}
+
+
+def zone_stretch(xi, g):
+    """Largest and mean ``|Lambda - 1|`` over both families in each zone (margin 0:
+    a constraint that holds only at some points shows between them, and most near
+    the zone boundaries)."""
+    label = zones(xi, margin=0.0)
+    return {z: {"max": float(g[label == z].max()), "mean": float(g[label == z].mean())} for z in "ABC"}
 
 
 def transition_profile(xi, gamma, half_length=0.12, reach=0.35, bins=70):
@@ -103,15 +116,18 @@ def transition_width(sigma, gamma, plateau=0.1):
 STIFF_FIBRES = {"term": "fibre_stretch", "fibres": ["warp", "weft"], "eps_L": 100.0}
 
 
-def scene_with(cells=None, beta_g=None, steps=None, stiff=False):
+def scene_with(cells=None, beta_g=None, steps=None, stiff=False, constraint=None, diagonal=None):
     """The scene with its mesh, in-plane bending and steps changed; ``stiff``
     replaces the inextensibility constraint by fibre stretching with
-    ``eps_L / eps_a = 1e4``.  ``beta_g = 0`` switches the in-plane bending off:
-    nothing of it is built or compiled."""
+    ``eps_L / eps_a = 1e4``, ``constraint`` overrides keys of the ``inextensible``
+    term (e.g. ``{"augmentation": 0.0}``), ``diagonal`` the cells' diagonals.
+    ``beta_g = 0`` switches the in-plane bending off: nothing of it is built or compiled."""
     energy = [e["term"] for e in read(SCENE)["energy"]]
-    overrides = {}
+    overrides = {f"energy[{energy.index('inextensible')}].{k}": v for k, v in (constraint or {}).items()}
     if stiff:
         overrides[f"energy[{energy.index('inextensible')}]"] = STIFF_FIBRES
+    if diagonal is not None:
+        overrides["geometry.diagonal"] = diagonal
     if cells is not None:
         overrides["geometry.cells"] = [cells, 2 * cells]
     if beta_g is not None:
@@ -121,9 +137,9 @@ def scene_with(cells=None, beta_g=None, steps=None, stiff=False):
     return load(SCENE, overrides)
 
 
-def run_case(cells, beta_g, log=lambda m: None, stiff=False):
-    """One bias-extension run: its result, zone means, profile and width."""
-    scene = scene_with(cells=cells, beta_g=beta_g, stiff=stiff)
+def run_case(cells, beta_g, log=lambda m: None, stiff=False, constraint=None, diagonal=None):
+    """One bias-extension run: its result, zone means, fibre stretch, profile and width."""
+    scene = scene_with(cells=cells, beta_g=beta_g, stiff=stiff, constraint=constraint, diagonal=diagonal)
     sim = Simulation(scene, comm, log=log)
     path = []                                   # zone means at every converged step
 
@@ -131,10 +147,11 @@ def run_case(cells, beta_g, log=lambda m: None, stiff=False):
         xi, _, gamma = samples(sim, lattice=4)
         path.append({"t": t, **zone_means(xi, gamma)})
     result = sim.run(on_step=zones_now)
-    xi, x, gamma = samples(sim)
+    xi, x, gamma, g = samples(sim, stretch=True)
     sigma, profile = transition_profile(xi, gamma)
     d = scene["parameters"]["d"]
     return {"cells": cells, "h": W / cells, "beta_g": beta_g, "fibres": "stiff" if stiff else "inextensible",
+            "constraint": constraint or {}, "diagonal": scene["geometry"]["diagonal"], "stretch": zone_stretch(xi, g),
             "status": result["status"], "dofs": result["dofs"],
             "newton_iterations": result["newton_iterations"], "steps": result["steps"],
             "d": [d * t for t in result["series"]["t"]], "force": result["series"]["force"],

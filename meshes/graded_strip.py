@@ -1,0 +1,28 @@
+"""Strip ``[0, L] x [0, b]`` with cells graded along x (geometric progression).
+
+``n`` cells along the strip, the last ``ratio^(n-1)`` times as long as the
+first (at ``x = 0``), ``m`` cells across: a mesh of stretched cells of every
+aspect ratio, for the interior-penalty scale (docs/accuracy.md).  Physical
+groups: surface 1 ``shell``; curves 1 ``bottom``, 2 ``right``, 3 ``top``,
+4 ``left``.
+"""
+
+
+def build(gmsh, length=10.0, width=1.0, n=32, m=1, ratio=1.08):
+    occ = gmsh.model.occ
+    corners = [occ.addPoint(x, y, 0) for x, y in ((0, 0), (length, 0), (length, width), (0, width))]
+    lines = [occ.addLine(corners[k], corners[(k + 1) % 4]) for k in range(4)]
+    surface = occ.addPlaneSurface([occ.addCurveLoop(lines)])
+    occ.synchronize()
+    mesh = gmsh.model.mesh
+    mesh.setTransfiniteCurve(lines[0], n + 1, "Progression", ratio)
+    mesh.setTransfiniteCurve(lines[2], n + 1, "Progression", 1.0 / ratio)   # top runs from x = L back to 0
+    for side in (lines[1], lines[3]):
+        mesh.setTransfiniteCurve(side, m + 1)
+    mesh.setTransfiniteSurface(surface)
+    gmsh.model.addPhysicalGroup(2, [surface], 1)
+    gmsh.model.setPhysicalName(2, 1, "shell")
+    for number, (name, line) in enumerate(zip(("bottom", "right", "top", "left"), lines), start=1):
+        gmsh.model.addPhysicalGroup(1, [line], number)
+        gmsh.model.setPhysicalName(1, number, name)
+    mesh.generate(2)

@@ -1,0 +1,95 @@
+"""The fabric limit: inextensible fibres by Lagrange multipliers (e:constrainedW).
+
+The multiplier space, the augmented Lagrangian ``r/2 g^2`` and the compliance
+``-c/2 q^2`` are scene options of the ``inextensible`` term;
+:func:`stability.inf_sup` measures the discrete inf-sup constant ``beta_h``
+and the spurious multiplier modes.  Figures in docs/hard-cases.md.
+"""
+import pytest
+from mpi4py import MPI
+
+from fenics_fibershell import stability, verify
+from fenics_fibershell.scene import load
+from fenics_fibershell.simulation import Simulation
+from scenes import variant
+
+comm = MPI.COMM_WORLD
+quiet = dict(log=lambda m: None)
+BIAS = verify.BENCHMARKS.parent / "bias_extension" / "bias_extension.toml"
+
+
+def bias_inf_sup(cells, multiplier):
+    """Inf-sup data of the bias extension (no in-plane bending) at the reference state."""
+    sim = Simulation(load(BIAS, {"geometry.cells": [cells, 2 * cells], "energy[3].beta": 0.0,
+                                 "energy[2].multiplier": multiplier}), comm, **quiet)
+    sim.problem.compile()
+    return stability.inf_sup(sim.problem, comm)
+
+
+def test_continuous_multipliers_have_no_spurious_mode_and_beta_falls_like_h():
+    """P2 / P1 on the crossed bias-extension meshes: no spurious mode, and beta_h
+    halves with h (measured 0.2777, 0.1236 on 4 x 8 and 8 x 16): the linearised
+    constraint is a derivative along the fibres, so it controls ``u`` along them
+    only and has no inf-sup constant in H1 x L2 even before discretisation."""
+    coarse, fine = bias_inf_sup(4, "P(k-1)"), bias_inf_sup(8, "P(k-1)")
+    assert coarse.spurious == 0 and fine.spurious == 0
+    assert abs(coarse.beta - 0.2777) < 1e-3
+    assert 0.40 < fine.beta / coarse.beta < 0.50
+
+
+@pytest.mark.parametrize("multiplier, spurious", [("P(k)", 50), ("DG1", 256), ("DG0", 0)])
+def test_richer_multiplier_spaces_have_spurious_modes(multiplier, spurious):
+    """On 4 x 8 crossed cells (526 free displacement dofs) continuous P2 (562
+    multipliers) and DG1 (768) have 50 and 256 forces that do no work, DG0 (256)
+    none; Newton then fails on the singular tangent at the first step."""
+    result = bias_inf_sup(4, multiplier)
+    assert result.displacement_dofs == 526
+    assert result.spurious == spurious
+
+
+def test_fibres_held_at_both_ends_carry_an_undetermined_tension():
+    """Picture frame (3 x 3 cells, every edge prescribed, fibres along the mesh
+    lines): the tension of each fibre line between two held edges does no work.
+    P1 multipliers: 8 such modes (4 node lines per family), DG0: 6 (3 cell rows)."""
+    for multiplier, modes in (("P(k-1)", 8), ("DG0", 6)):
+        scene = variant("picture_frame.toml", {"energy[1]": {"term": "inextensible", "fibres": ["warp", "weft"],
+                                                             "multiplier": multiplier}})
+        sim = Simulation(scene, comm, **quiet)
+        sim.problem.compile()
+        assert stability.inf_sup(sim.problem, comm).spurious == modes, multiplier
+
+
+@pytest.mark.parametrize("augmentation, rtol", [("auto", 1e-10), (0.0, 1e-13), (2e4, 1e-10)])
+def test_inextensible_uniaxial_exact(augmentation, rtol):
+    """Homogeneous: the constraint holds pointwise, so the augmentation changes the
+    solution only through the proximal updates' stopping test (measured 2.3e-11
+    with the default r = 100 x 2 = 200, 2.9e-15 with the plain multiplier)."""
+    scene = variant("inextensible.toml", {"energy[1].augmentation": augmentation})
+    result = Simulation(scene, comm, **quiet).run()
+    assert result["status"] == "ok" and result["stability"]["verdict"] == "stable"
+    for k, t in enumerate(result["series"]["t"][1:], start=1):
+        ref = verify.inextensible_reference(scene, t)
+        for name in ("F1", "top_uy"):
+            assert abs(result["series"][name][k] / ref[name] - 1) < rtol, (name, t)
+
+
+def test_picture_frame_with_inextensible_fibres_is_exact():
+    """Pure shear to 60 degrees with inextensible fibres along the frame: the
+    default proximal augmented Lagrangian keeps the undetermined fibre tensions at
+    zero and the edge force is the closed form R_s = eps_a sin(theta) L0 / 2 to
+    1e-10 (measured 1.1e-11); the plain multiplier's tangent is singular there."""
+    scene = variant("picture_frame.toml", {"energy[1]": {"term": "inextensible", "fibres": ["warp", "weft"]}})
+    result = Simulation(scene, comm, **quiet).run()
+    assert result["status"] == "ok" and result["stability"]["verdict"] == "stable"
+    for k, t in enumerate(result["series"]["t"][1:], start=1):
+        ref = verify.picture_frame_reference(scene, t)
+        for name in ("Rx_top", "Ry_top"):
+            assert abs(result["series"][name][k] / ref[name] - 1) < 1e-10, (name, t)
+
+
+def test_auto_augmentation_needs_a_modulus_to_scale_from(tmp_path):
+    """Only the constraint (no other in-plane term): a clear error naming the key."""
+    from fenics_fibershell.scene import SceneError
+    scene = variant("inextensible.toml", {"energy[0].mu": 0.0, "energy[2].eps_a": 0.0})
+    with pytest.raises(SceneError, match=r"energy\[1\]\.augmentation"):
+        Simulation(scene, comm, **quiet)
