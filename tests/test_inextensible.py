@@ -62,7 +62,7 @@ def test_fibres_held_at_both_ends_carry_an_undetermined_tension():
 @pytest.mark.parametrize("augmentation, rtol", [("auto", 1e-10), (0.0, 1e-13), (2e4, 1e-10)])
 def test_inextensible_uniaxial_exact(augmentation, rtol):
     """Homogeneous: the constraint holds pointwise, so the augmentation changes the
-    solution only through the proximal updates' stopping test (measured 2.3e-11
+    solution only through the proximal updates' stopping test (measured 5.6e-11
     with the default r = 100 x 2 = 200, 2.9e-15 with the plain multiplier)."""
     scene = variant("inextensible.toml", {"energy[1].augmentation": augmentation})
     result = Simulation(scene, comm, **quiet).run()
@@ -77,7 +77,7 @@ def test_picture_frame_with_inextensible_fibres_is_exact():
     """Pure shear to 60 degrees with inextensible fibres along the frame: the
     default proximal augmented Lagrangian keeps the undetermined fibre tensions at
     zero and the edge force is the closed form R_s = eps_a sin(theta) L0 / 2 to
-    1e-10 (measured 1.1e-11); the plain multiplier's tangent is singular there."""
+    1e-10 (measured 3.2e-11); the plain multiplier's tangent is singular there."""
     scene = variant("picture_frame.toml", {"energy[1]": {"term": "inextensible", "fibres": ["warp", "weft"]}})
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok" and result["stability"]["verdict"] == "stable"
