@@ -108,7 +108,7 @@ class InfSup:
     """Inf-sup data of the constraint block ``B`` at one state."""
     beta: float              # smallest generalized singular value above the spurious ones
     spurious: int            # multiplier modes with B^T q = 0 (sigma below 1e-6 of the largest)
-    singular_values: list    # the smallest ten, ascending (spurious ones included)
+    singular_values: list    # the smallest ten above the spurious ones, ascending
     displacement_dofs: int   # free (unconstrained) displacement dofs
     multiplier_dofs: int
     seconds: float
@@ -151,7 +151,7 @@ def inf_sup(problem, comm) -> InfSup:
         sigma = np.sqrt(np.clip(values, 0.0, None))
         spurious = int(np.sum(sigma < 1e-6 * sigma[-1]))
         beta = float(sigma[spurious]) if spurious < len(sigma) else 0.0
-        result = InfSup(beta, spurious, sigma[:10].tolist(), len(u), len(q), 0.0)
+        result = InfSup(beta, spurious, sigma[spurious:spurious + 10].tolist(), len(u), len(q), 0.0)
     result = comm.bcast(result, root=0)
     result.seconds = time.perf_counter() - start
     return result

@@ -54,14 +54,15 @@ def centre_deflection(sim):
                          ids=["pressure", "body_force"])
 def test_clamped_plate_under_pressure_and_body_force(loads):
     """Koiter energy, clamped (Nitsche) edges, follower pressure and dead body
-    force against w = 0.00126532 q a^4 / D; measured 0.64% low on 8x8 P3
-    (7.5% on 4x4, 0.04% on 16x16: order about 3.5)."""
+    force against w = 0.00126532 q a^4 / D; measured 1.15% low on 8x8 P3
+    (11.5% on 4x4, 0.089% on 16x16: orders 3.3, 3.7; 0.64% on 8x8 with the cell
+    diameter as penalty length, whose penalty was 1.4-2 times weaker)."""
     scene = scene_variant("clamped_plate.toml", loads)
     sim = Simulation(scene, comm)
     assert sim.run()["status"] == "ok"
     D = 1.0 * 0.01 ** 3 / (12 * (1 - 0.3 ** 2))
     exact = 0.00126532 * scene["parameters"]["q"] / D
-    assert abs(centre_deflection(sim) - exact) / exact < 0.01
+    assert abs(centre_deflection(sim) - exact) / exact < 0.015
 
 
 def test_dead_edge_traction_reproduces_the_biaxial_state():

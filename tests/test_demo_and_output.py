@@ -23,6 +23,7 @@ DEMOS = {
                             ["measures.png", "fields/curvatures.pvd", "fields/displacement.pvd"]),
     "bias_extension/study.py": (["--meshes", "8"], "bias_extension.json",
                                 ["force_displacement.png", "zones_along_path.png", "shear_maps.png", "profiles.png"]),
+    "bias_extension/constraint_study.py": (["--quick"], "constraint_study.json", ["inf_sup.png", "augmentation.png"]),
 }
 # what may differ between a serial and a parallel run
 RUN_DEPENDENT = {"timings_s", "jit_s", "wall_time_s", "peak_memory_mib", "ranks", "versions", "scene_file",

@@ -15,7 +15,7 @@ the options of the ``inextensible`` term (docs/scenes.md),
    non-aligned (right-diagonal) cells.
 
 Run ``python3 demos/bias_extension/constraint_study.py --out results/constraint_study``
-(about 4 minutes; also under ``mpirun -n 2``).  It writes ``constraint_study.json``,
+(about 4 minutes; ``--quick`` for the coarsest meshes; also under ``mpirun -n 2``).  It writes ``constraint_study.json``,
 ``inf_sup.png`` and ``augmentation.png``; docs/hard-cases.md shows the figures.
 """
 import argparse
@@ -42,7 +42,9 @@ AUGMENTATIONS = (0.0, 1.0, 100.0, 1e4)        # r; eps_a = 1e-2, so r / eps_a = 
 def inf_sup(scene):
     sim = Simulation(scene, comm, log=lambda m: None)
     sim.problem.compile()
-    return stability.inf_sup(sim.problem, comm).as_dict()
+    row = stability.inf_sup(sim.problem, comm).as_dict()
+    row.pop("seconds")                          # run-dependent: the JSON is compared across rank counts
+    return row
 
 
 def bias_inf_sup(cells, space):
@@ -73,24 +75,25 @@ def bias_run(cells, r, diagonal):
 def main():
     parser = argparse.ArgumentParser(description="inextensibility constraint: inf-sup and the bias extension")
     parser.add_argument("--out", default="results/constraint_study")
+    parser.add_argument("--quick", action="store_true", help="the coarsest meshes and two augmentations only")
     args = parser.parse_args()
     log = (lambda m: print(m, flush=True)) if comm.rank == 0 else (lambda m: None)
     rows = []
-    for cells in (4, 8, 12):
+    for cells in (4,) if args.quick else (4, 8, 12):
         for space in SPACES if cells == 4 else SPACES[:2]:       # the richer ones: spurious modes from 4 x 8 on
             rows.append(bias_inf_sup(cells, space))
             log(f"inf-sup, bias extension {cells} x {2 * cells}, {space}: beta_h = {rows[-1]['beta']:.4f}, "
                 f"{rows[-1]['spurious']} spurious of {rows[-1]['multiplier_dofs']}")
-    for cells in (3, 6):
+    for cells in (3,) if args.quick else (3, 6):
         for space in SPACES[:2]:
             rows.append(picture_frame_inf_sup(cells, space))
             log(f"inf-sup, picture frame {cells} x {cells}, {space}: {rows[-1]['spurious']} spurious modes")
     runs = []
-    for diagonal in ("crossed", "right"):
-        for r in AUGMENTATIONS:
-            runs.append(bias_run(8, r, diagonal))
+    for diagonal in ("crossed",) if args.quick else ("crossed", "right"):
+        for r in AUGMENTATIONS[::2] if args.quick else AUGMENTATIONS:
+            runs.append(bias_run(4 if args.quick else 8, r, diagonal))
             x = runs[-1]
-            log(f"bias extension 8 x 16 {diagonal}, r = {r:g}: zone A {x['zone_A']:.3f} deg "
+            log(f"bias extension {runs[-1]['cells']} {diagonal}, r = {r:g}: zone A {x['zone_A']:.3f} deg "
                 f"({100 * x['zone_A_error']:+.2f}% against the net), force {x['force']:.5f}, "
                 f"max |Lambda - 1| {max(s['max'] for s in x['stretch'].values()):.1e}")
     with postprocess.atomic_directory(args.out, comm) as out:
