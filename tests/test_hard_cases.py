@@ -150,7 +150,7 @@ def test_bias_extension_three_zones_and_the_pin_jointed_net(bias_runs):
     discrete space and the augmented constraint finds it: zone A 0.085% and 0.17%
     below the net's 39.67 degrees on 8 x 16 and 16 x 32 (the error is set by r,
     not h: docs/hard-cases.md), B / A = 0.49996 and 0.50023, the force the same to
-    0.1%, and no fibre stretched by more than 6e-4 (the plain multiplier: 35.40
+    0.1%, and no fibre stretched by more than 6.9e-4 (the plain multiplier: 35.40
     degrees on 8 x 16, fibres stretched by up to 62%).  With beta_g = 1e-4 zone A
     shears more than the net (48.97 degrees): see test_bias_extension_transition_width."""
     study, runs = bias_runs
