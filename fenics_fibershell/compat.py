@@ -70,6 +70,26 @@ def num_subspace_dofs(W, k: int) -> int:
     return collapsed.dofmap.index_map.size_global * collapsed.dofmap.index_map_bs
 
 
+def bc_dofs(W, bcs) -> np.ndarray:
+    """Global indices of this rank's owned dofs of ``W`` that ``bcs`` prescribe."""
+    if not bcs:
+        return np.empty(0, np.int32)
+    offset = W.dofmap.index_map.local_range[0] * W.dofmap.index_map_bs
+    owned = [bc.dof_indices()[0][:bc.dof_indices()[1]] for bc in bcs]
+    return (np.unique(np.concatenate(owned)) + offset).astype(np.int32)
+
+
+def zero_rows(A, rows, diagonal=0.0, columns=False) -> None:
+    """Zero the rows (and with ``columns`` the columns) ``rows`` (global, owned) of
+    ``A``, ``diagonal`` on the diagonal, keeping the sparsity pattern: PETSc would
+    drop the zeroed entries, and matrices of one pattern are added entry by entry."""
+    A.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)
+    if columns:
+        A.zeroRowsColumns(rows, diag=diagonal)
+    else:
+        A.zeroRows(rows, diag=diagonal)
+
+
 def owned_global_dofs(W, k: int, bcs=()) -> np.ndarray:
     """Global indices of this rank's owned dofs of sub-space ``k`` of ``W``,
     leaving out those that ``bcs`` constrain."""
@@ -168,8 +188,37 @@ def interpolate_expression(function, expr) -> None:
 
 def write_vtk(filename, mesh, functions, time: float = 0.0) -> None:
     """Write ``functions`` (all in one space) to ``filename`` (.pvd) as VTK Lagrange cells."""
+    write_vtk_series(filename, mesh, [(time, functions)])
+
+
+def write_vtk_series(filename, mesh, frames) -> None:
+    """A time series ``frames = [(time, functions)]`` (all in one space) in one .pvd
+    file, which ParaView plays."""
     with dolfinx.io.VTKFile(mesh.comm, str(filename), "w") as vtk:
-        vtk.write_function(list(functions), time)
+        for time, functions in frames:
+            vtk.write_function(list(functions), time)
+
+
+def interpolate_displacement(state, problem, expr) -> None:
+    """Set the displacement part of the state Function ``state`` (of ``problem.W``)
+    to the UFL 3-vector ``expr`` of the parameter coordinates; multipliers zero."""
+    state.x.array[:] = 0.0
+    if problem.q:
+        collapsed, dofs = problem.W.sub(0).collapse()
+        values = dolfinx.fem.Function(collapsed)
+        values.interpolate(interpolation_expression(expr, collapsed))
+        state.x.array[dofs] = values.x.array
+    else:
+        state.interpolate(interpolation_expression(expr, problem.W))
+    state.x.scatter_forward()
+
+
+def normalise(function, comm) -> None:
+    """Scale a vector Function to a largest pointwise norm of 1 (nodal values)."""
+    values = function.x.array.reshape(-1, 3)
+    largest = comm.allreduce(float(np.max(np.linalg.norm(values, axis=1), initial=0.0)), op=MPI.MAX)
+    if largest > 0:
+        function.x.array[:] /= largest
 
 
 # --- problem assembly --------------------------------------------------------
@@ -389,13 +438,14 @@ def set_bc_residual(b, bcs, x):
     dolfinx.fem.petsc.set_bc(b, bcs, x, -1.0)
 
 
-def assemble_matrix_into(A, forms, bcs):
-    """``A = sum of forms`` with constrained rows and columns replaced by identity."""
+def assemble_matrix_into(A, forms, bcs, diagonal=1.0):
+    """``A = sum of forms`` with constrained rows and columns replaced by ``diagonal``
+    times the identity."""
     A.zeroEntries()
     # Each call adds its form, then *inserts* the constrained diagonal: flush after
-    # each, since PETSc must not mix inserted and added values; the last sets 1.
+    # each, since PETSc must not mix inserted and added values; the last sets it.
     for k, form in enumerate(forms):
-        dolfinx.fem.petsc.assemble_matrix(A, form, bcs, diagonal=1.0 if k == len(forms) - 1 else 0.0)
+        dolfinx.fem.petsc.assemble_matrix(A, form, bcs, diagonal=diagonal if k == len(forms) - 1 else 0.0)
         A.assemblyBegin(PETSc.Mat.AssemblyType.FLUSH)
         A.assemblyEnd(PETSc.Mat.AssemblyType.FLUSH)
     A.assemble()
@@ -421,12 +471,6 @@ def owned_subspace_dofs(W, k: int) -> np.ndarray:
     """Local indices of this rank's owned dofs of sub-space ``k`` of ``W``."""
     local = np.asarray(W.sub(k).collapse()[1], dtype=np.int32)
     return local[local < W.dofmap.index_map.size_local * W.dofmap.index_map_bs]
-
-
-def max_abs_difference(x, function, dofs, comm) -> float:
-    """``max |x - function|`` over the local ``dofs`` of PETSc vector ``x`` and all ranks."""
-    local = np.max(np.abs(x.getArray(readonly=True)[dofs] - function.x.array[dofs]), initial=0.0)
-    return comm.allreduce(float(local), op=MPI.MAX)
 
 
 def fill(function, value: float) -> None:

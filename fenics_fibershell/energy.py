@@ -120,8 +120,9 @@ def declare(name: str, description: str, keys: dict, switch=(), multipliers=None
     ``model`` gives ``kin``, ``degree`` (of the displacement), ``number(v)`` (a
     scene stiffness as a float), ``value(v)`` (a scene number or expression as UFL),
     ``fibres(names)`` (``[(name, Fibre)]``), ``family(name)`` (its index) and
-    ``multiplier(name)`` (its field) and ``multiplier_anchor(name)`` (its proximal
-    anchor, :func:`inextensibility_multiplier`); ``entry`` is the validated scene table."""
+    ``multiplier(name)`` (its field), ``multiplier_anchor(name)`` (its proximal
+    anchor) and ``proximal_factor`` (:func:`inextensibility_multiplier`); ``entry``
+    is the validated scene table."""
     def register(build):
         TERMS[name] = Term(name, description, keys, tuple(switch), build, multipliers, check)
         return build
@@ -355,21 +356,14 @@ def inextensibility_penalty(fibre: Fibre, penalty, name: str) -> Effect:
                   tau=2 * penalty * (fibre.Lambda - 1) * ufl.outer(fibre.L_alpha, fibre.L_alpha))
 
 
-# The proximal step of the multipliers, in units of the augmentation r: each anchor
-# move shrinks the constraint residual by about 1/(1 + PROXIMAL_FACTOR) (the
-# fibres' stiffness is r), while the tangent's multiplier block -1/(PROXIMAL_FACTOR r)
-# stays far from singular.
-PROXIMAL_FACTOR = 30.0
-
-
 def inextensibility_multiplier(fibre: Fibre, q, name: str, augmentation=None, anchor=None,
-                               quadrature_degree=None) -> Effect:
+                               quadrature_degree=None, proximal_factor=None) -> Effect:
     """Inextensibility by a Lagrange multiplier ``q g`` (e:constrainedW);
     ``q`` is the multiplier field (force/length), ``g = Lambda - 1``.
 
     With an ``augmentation`` ``r`` (force/length) the density is the proximal
-    augmented Lagrangian ``q g + r/2 g^2 - (q - qbar)^2 / (2 s r)`` (``s`` =
-    :data:`PROXIMAL_FACTOR`) about the
+    augmented Lagrangian ``q g + r/2 g^2 - (q - qbar)^2 / (2 s r)`` (``s`` the
+    ``proximal_factor``, a Constant the solver sets: :data:`solver.PROXIMAL_FACTORS`) about the
     multiplier ``anchor`` ``qbar``, which the solver moves to ``q`` until they
     agree (:class:`solver.LoadStepper`): then the weak constraint holds exactly,
     as without ``r``, and ``r/2 g^2`` (zero where ``g`` vanishes pointwise)
@@ -380,7 +374,7 @@ def inextensibility_multiplier(fibre: Fibre, q, name: str, augmentation=None, an
     g = fibre.Lambda - 1
     W, tension = q * g, q
     if augmentation is not None:
-        W += 0.5 * augmentation * g ** 2 - (q - anchor) ** 2 / (2 * PROXIMAL_FACTOR * augmentation)
+        W += 0.5 * augmentation * g ** 2 - (q - anchor) ** 2 / (2 * proximal_factor * augmentation)
         tension = q + augmentation * g
     return Effect(f"inextensible[{name}]", W, tau=2 * tension * ufl.outer(fibre.L_alpha, fibre.L_alpha),
                   quadrature_degree=quadrature_degree)   # (e:constrainedW_stress)
@@ -450,7 +444,7 @@ def _inextensible_term(model, e):
             return [inextensibility_multiplier(f, model.multiplier(n), n, quadrature_degree=quadrature)
                     for n, f in model.fibres(e["fibres"])]
         r = augmentation_of(model, e)
-        return [inextensibility_multiplier(f, model.multiplier(n), n, model.value(r),
-                                           model.multiplier_anchor(n, PROXIMAL_FACTOR * r), quadrature)
+        return [inextensibility_multiplier(f, model.multiplier(n), n, model.value(r), model.multiplier_anchor(n),
+                                           quadrature, model.proximal_factor)
                 for n, f in model.fibres(e["fibres"])]
     return [inextensibility_penalty(f, model.value(e["penalty"]), n) for n, f in model.fibres(e["fibres"])]

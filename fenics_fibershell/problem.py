@@ -17,6 +17,7 @@ import ufl
 
 from . import c1, compat, jit, stability
 from .kinematics import Kinematics
+from .solver import PROXIMAL_FACTORS
 
 @dataclass
 class Edge:
@@ -77,7 +78,8 @@ class ShellProblem:
         else:
             self.u, self.v, self.q = self.state, self.test, []
         self.anchor = None             # the proximal multipliers' anchor state, made on demand
-        self._proximal_steps = {}      # multiplier index -> proximal step (force/length)
+        self.anchor_follows = False    # assembly moves the anchor to the state (solver._set_state)
+        self.proximal_factor = compat.constant(mesh, PROXIMAL_FACTORS[0])   # the solver sets it per solve
         self.t = compat.constant(mesh, 0.0)
         self.xi = ufl.SpatialCoordinate(mesh)
         self.X = X_map(self.xi)
@@ -109,24 +111,13 @@ class ShellProblem:
         self.kin = Kinematics(self.X, self.u, directions, hessian_variable=hessian_variable)
         return self.kin
 
-    def multiplier_anchor(self, k: int, step: float):
+    def multiplier_anchor(self, k: int):
         """The anchor ``qbar`` of multiplier ``k`` for a proximal augmented Lagrangian
-        with proximal ``step`` (force/length; :func:`energy.inextensibility_multiplier`):
-        a copy of the state whose multiplier part the load stepper moves to the
-        solution's until they agree (:meth:`move_anchor`)."""
+        (:func:`energy.inextensibility_multiplier`): a copy of the state, which the
+        load stepper moves with it (:meth:`solver.LoadStepper._solve_at`)."""
         if self.anchor is None:
             self.anchor = compat.function(self.W, "multiplier_anchor")
-        self._proximal_steps[k] = min(step, self._proximal_steps.get(k, step))
         return ufl.split(self.anchor)[k + 1]
-
-    def move_anchor(self, x) -> float:
-        """Set the proximal anchor to the state ``x`` (a PETSc vector); returns the
-        largest ``|q - qbar| / step`` over the multipliers and ranks: the weak
-        constraint's residual (a strain) before the move."""
-        change = max(compat.max_abs_difference(x, self.anchor, compat.owned_subspace_dofs(self.W, k + 1),
-                                               self.mesh.comm) / step for k, step in self._proximal_steps.items())
-        compat.assign_vector(self.anchor, x)
-        return change
 
     def add_effect(self, effect):
         self.effects.append(effect)
@@ -282,6 +273,9 @@ class ShellProblem:
         load = time.perf_counter()
         self.timings.jit_fill = load - start
         self.residual_forms = [compat.compile_expanded(F, jit_params) for _, F, _ in named]
+        # the internal forces (one form per effect) and the loads' residual, -f_ext
+        self.internal_forms = self.residual_forms[:len(self.effects)]
+        self.load_forms = self.residual_forms[len(self.effects):]
         self.jacobian_forms = [compat.compile_expanded(J, jit_params) for _, _, J in named if J is not None]
         compiled = {name: compat.compile_expanded(f, jit_params) for name, f in extra}
         self.timings.jit_load = time.perf_counter() - load
@@ -309,5 +303,5 @@ class ShellProblem:
         return stability.tangent_inertia(self.A, self.num_multiplier_dofs, self.mesh.comm)
 
     def displacement(self):
-        """The displacement as a Function of its own space (for output)."""
-        return compat.collapse_sub(self.state, 0) if self.q else self.state
+        """A copy of the displacement, as a Function of its own space (for output)."""
+        return compat.collapse_sub(self.state, 0) if self.q else self.state.copy()

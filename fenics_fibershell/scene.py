@@ -352,6 +352,58 @@ def _structural_matrix(path, name, H, finite):
                          "has no stable equilibrium)")
 
 
+def _dynamics(path, top, expr, raw) -> dict:
+    """The ``[dynamics]`` table: a dynamic scene, ``t`` is physical time."""
+    positive, nonneg = _finite(path, positive=True), _finite(path, nonnegative=True)
+    d = top.sub("dynamics")
+    expr.check("dynamics.rho0", d.get("rho0", (int, float, str), required=True), allow=("x", "y", "r", "phi"))
+    if not isinstance(d.out["rho0"], str) and d.out["rho0"] <= 0:
+        raise SceneError(path, "dynamics.rho0", f"the areal mass density must be > 0, got {d.out['rho0']}")
+    d.get("dt", float, required=True, check=positive)
+    d.get("t_end", float, required=True, check=positive)
+    rho_inf = d.get("rho_inf", float, default=0.9)
+    if not 0.0 <= rho_inf <= 1.0:
+        raise SceneError(path, "dynamics.rho_inf", f"the spectral radius must lie in [0, 1], got {rho_inf}")
+    damping = d.sub("damping")
+    damping.get("mass", float, default=0.0, check=nonneg)
+    damping.get("stiffness", float, default=0.0, check=nonneg)
+    damping.finish()
+    for key in ("displacement", "velocity"):
+        value = d.get(key, list, default=[0.0, 0.0, 0.0])
+        if len(value) != 3:
+            raise SceneError(path, f"dynamics.{key}", "must have three components")
+        for m_, v in enumerate(value):
+            expr.check(f"dynamics.{key}[{m_}]", v, allow=("x", "y", "r", "phi"))
+    d.get("max_cuts", int, default=6, check=nonneg)
+    d.get("vtk_every", int, default=1, check=positive)
+    d.finish()
+    solver = raw.get("solver", {})
+    for key in ("steps", "linear"):
+        if key in solver:
+            raise SceneError(path, f"solver.{key}", "a dynamic scene steps in time by dynamics.dt; remove this key")
+    return d.out
+
+
+def _modes(path, top, raw, dynamics) -> dict:
+    """The ``[modes]`` table: vibration (and buckling) modes of the final state."""
+    positive, nonneg = _finite(path, positive=True), _finite(path, nonnegative=True)
+    m = top.sub("modes")
+    m.get("count", int, default=6, check=nonneg)
+    m.get("about", str, default="final", choices=("reference", "final"))
+    m.get("shift", float, default=0.0, check=_finite(path))
+    m.get("buckling", int, default=0, check=nonneg)
+    if dynamics is not None and m.out["buckling"]:
+        raise SceneError(path, "modes.buckling", "linearised buckling needs a static load path, not [dynamics]")
+    if "rho0" in raw["modes"] or dynamics is None and m.out["count"]:
+        m.get("rho0", (int, float), required=True, check=positive)
+    else:
+        m.out["rho0"] = dynamics["rho0"] if dynamics else None
+    if not m.out["count"] and not m.out["buckling"]:
+        raise SceneError(path, "modes.count", "asks for no vibration and no buckling modes")
+    m.finish()
+    return m.out
+
+
 def _validate(raw: dict, path: Path) -> Scene:
     out: dict = {}
     top = _Table(path, "", raw, out)
@@ -500,6 +552,9 @@ def _validate(raw: dict, path: Path) -> Scene:
     s.get("stability_check", bool, default=True)
     s.get("options", dict, default={})
     s.finish()
+
+    out["dynamics"] = _dynamics(path, top, expr, raw) if "dynamics" in raw else None
+    out["modes"] = _modes(path, top, raw, out["dynamics"]) if "modes" in raw else None
 
     o = top.sub("output")
     o.get("vtk", bool, default=True)

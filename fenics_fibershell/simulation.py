@@ -15,9 +15,10 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from . import compat, geometry, postprocess
+from . import compat, geometry, modes, postprocess
 from .kinematics import direction_at_angle
 from .problem import ShellProblem
+from .dynamics import TimeStepper
 from .solver import LoadStepper, StepFailed
 from .energy import TERMS, TermError
 from .outputs import Outputs
@@ -123,6 +124,8 @@ class Simulation:
             raise SceneError(scene.path, "energy", "every energy term has zero stiffness: nothing to solve")
         self._boundary()
         self.outputs = Outputs(scene, self.problem, self._quantity)
+        self.snapshots = []                 # (t, displacement) of a dynamic run, for VTK
+        self.mode_shapes, self.buckling_shapes = [], []
 
     # -- scene -> model ------------------------------------------------------------
     def value(self, v):
@@ -182,9 +185,14 @@ class Simulation:
         """The Lagrange-multiplier field of family ``name``."""
         return self.problem.q[self.multipliers[name][0]]
 
-    def multiplier_anchor(self, name, step):
+    def multiplier_anchor(self, name):
         """The proximal anchor of family ``name``'s multiplier (:meth:`ShellProblem.multiplier_anchor`)."""
-        return self.problem.multiplier_anchor(self.multipliers[name][0], step)
+        return self.problem.multiplier_anchor(self.multipliers[name][0])
+
+    @property
+    def proximal_factor(self):
+        """The proximal step ``s`` of the multipliers (a Constant the solver sets)."""
+        return self.problem.proximal_factor
 
     def _boundary(self):
         p = self.problem
@@ -227,43 +235,65 @@ class Simulation:
 
     # -- running ---------------------------------------------------------------------
     def run(self, on_step=None):
-        """Compile, walk the load path; returns the result dictionary (``status`` ok/failed).
+        """Compile, walk the load path (or integrate in time, with ``[dynamics]``),
+        compute the ``[modes]``; returns the result dictionary (``status`` ok/failed).
 
         ``on_step(t)``, if given, is called after every converged step (for
         quantities a scene's outputs cannot name, e.g. in a study script)."""
-        p, s = self.problem, self.scene["solver"]
+        p, s, dyn, spec = self.problem, self.scene["solver"], self.scene["dynamics"], self.scene["modes"]
         total = time.perf_counter()
         self.log(f"{self.scene['title']}: {p.num_dofs} dofs, degree {p.degree}, {self.comm.size} rank(s); "
                  f"effects: {', '.join(e.name for e in p.effects)}"
                  + (f"; zero stiffness, not built: {', '.join(self.skipped)}" if self.skipped else ""))
-        self.outputs.attach(p.compile(extra=self.outputs.jit_forms()))
+        # the mass form only where a scene asks for inertia
+        rho0 = (dyn or spec or {}).get("rho0") if (dyn or spec and spec["count"]) else None
+        mass = [("mass", compat.expand(modes.mass_form(p, self.value(rho0))))] if rho0 is not None else []
+        compiled = p.compile(extra=self.outputs.jit_forms() + mass)
+        self.outputs.attach(compiled)
+        self.mass = modes.MassMatrix(p, compiled["mass"]) if mass else None
         t = p.timings
         self.log(f"  JIT {t.jit:.1f} s: cache fill {t.jit_fill:.1f} s ({len(t.jit_compiled)} effect(s) compiled"
                  f"{' on ' + str(self.comm.size) + ' ranks' if self.comm.size > 1 else ''}), load {t.jit_load:.1f} s; "
                  "per effect: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.jit_per_form.items()))
+        reference = compat.petsc_vector(p.state).copy()
+        result_modes = {}
+        if spec and spec["count"] and spec["about"] == "reference":
+            result_modes["modes"] = self._vibration_modes(spec)
+        if dyn:
+            self._set_initial_state(dyn)
         self.series = {"t": [0.0]}
         for name, v in self.outputs.evaluate().items():
             self.series[name] = [v]
-        stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=s["options"], log=self.log,
-                              linear_solver=s["linear_solver"], linear=s["linear"])
+        if dyn:
+            stepper = TimeStepper(p, self.mass, dyn["dt"], dyn["t_end"], rho_inf=dyn["rho_inf"],
+                                  damping=(dyn["damping"]["mass"], dyn["damping"]["stiffness"]),
+                                  max_cuts=dyn["max_cuts"], options=s["options"], log=self.log,
+                                  linear_solver=s["linear_solver"], velocity=self._initial_velocity(dyn))
+            self._snapshot(0.0)
+        else:
+            stepper = LoadStepper(p, steps=s["steps"], max_cuts=s["max_cuts"], options=s["options"], log=self.log,
+                                  linear_solver=s["linear_solver"], linear=s["linear"])
 
         def record(t):
             self.series["t"].append(t)
             for name, v in self.outputs.evaluate().items():
                 self.series[name].append(v)
+            if dyn and len(self.series["t"]) % dyn["vtk_every"] == 1 % dyn["vtk_every"]:
+                self._snapshot(t)
             if on_step is not None:
                 on_step(t)
 
-        status, message, warnings, inertia = "ok", "", [], None
+        status, message, warnings, inertia, energies = "ok", "", [], None, None
         try:
-            stepper.run(on_step=record)
+            walked = stepper.run(on_step=record)
+            energies = walked if dyn else None        # a load path returns its steps
         except StepFailed as e:
             status, message = "failed", str(e)
             self.log(f"  FAILED: {e}")
         finally:
             history = stepper.history
             stepper.close()
-        if status == "ok" and s["stability_check"]:
+        if status == "ok" and s["stability_check"] and not dyn:
             inertia = p.stability()
             self.log(f"  stability: {inertia.verdict} ({inertia.negative} negative, {inertia.zero} zero "
                      f"eigenvalue(s) of the tangent; {inertia.expected_negative} negative expected from "
@@ -271,6 +301,12 @@ class Simulation:
             if inertia.warning():
                 warnings.append(inertia.warning())
                 self.log(f"  WARNING: {inertia.warning()}")
+        if status == "ok" and spec:
+            if spec["count"] and spec["about"] == "final":
+                result_modes["modes"] = self._vibration_modes(spec)
+            if spec["buckling"]:
+                result_modes["buckling"] = self._buckling_modes(spec, reference)
+        reference.destroy()
         t = p.timings
         return {
             "status": status, "message": message, "warnings": warnings,
@@ -279,7 +315,7 @@ class Simulation:
             "dofs": p.num_dofs, "ranks": self.comm.size,
             "effects": [e.name for e in p.effects], "effects_not_built": self.skipped,
             "outputs": {k: v[-1] for k, v in self.series.items() if k != "t"},
-            "series": self.series, "steps": history,
+            "series": self.series, "energies": energies, **result_modes, "steps": history,
             "newton_iterations": [h["newton_iterations"] for h in history],
             "linear_solver": s["linear_solver"],
             "linear_iterations": [h["linear_iterations"] for h in history],
@@ -291,6 +327,56 @@ class Simulation:
             "peak_memory_mib": peak_memory_mib(self.comm),
             "versions": compat.library_versions(),
         }
+
+    # -- dynamics and modes ------------------------------------------------------------
+    def _displacement_field(self, components):
+        """A state vector whose displacement is the scene's expressions ``components``
+        of ``x, y`` (multipliers zero)."""
+        u = compat.function(self.problem.W)
+        compat.interpolate_displacement(u, self.problem, ufl.as_vector([self.value(c) for c in components]))
+        return compat.petsc_vector(u)
+
+    def _set_initial_state(self, dyn):
+        p = self.problem
+        x = self._displacement_field(dyn["displacement"])
+        compat.assign_vector(p.state, x)
+
+    def _initial_velocity(self, dyn):
+        return None if all(v == 0.0 for v in dyn["velocity"]) else self._displacement_field(dyn["velocity"])
+
+    def _snapshot(self, t):
+        self.snapshots.append((t, self.problem.displacement()))
+
+    def _vibration_modes(self, spec) -> dict:
+        found = modes.vibration_modes(self.problem, self.mass, spec["count"], spec["shift"])
+        self.log(f"  vibration modes about the {spec['about']} state ({found.seconds:.1f} s): omega = "
+                 + ", ".join(f"{w:.6g}" for w in found.omega))
+        self.mode_shapes = [self._shape(w) for w in found.vectors]
+        return {"about": spec["about"], "omega": found.omega.tolist(),
+                "frequency": (found.omega / (2 * math.pi)).tolist(),
+                "seconds": found.seconds}
+
+    def _buckling_modes(self, spec, reference) -> dict:
+        loaded = compat.petsc_vector(self.problem.state).copy()
+        found = modes.buckling_modes(self.problem, reference, loaded, spec["buckling"])
+        compat.assign_vector(self.problem.state, loaded)
+        loaded.destroy()
+        self.log(f"  linearised buckling ({found.seconds:.1f} s): load factors "
+                 + ", ".join(f"{v:.6g}" for v in found.values))
+        self.buckling_shapes = [self._shape(w) for w in found.vectors]
+        return {"load_factor": found.values.tolist(), "seconds": found.seconds}
+
+    def _shape(self, vector):
+        """The displacement part of an eigenvector, scaled to a largest |u| of 1."""
+        p = self.problem
+        state = compat.petsc_vector(p.state).copy()
+        compat.assign_vector(p.state, vector)
+        shape = p.displacement()
+        compat.assign_vector(p.state, state)
+        state.destroy()
+        vector.destroy()
+        compat.normalise(shape, self.comm)
+        return shape
 
     def fields(self):
         """``(vector fields, scalar fields)`` to write: the displacement; per family
@@ -326,11 +412,20 @@ class Simulation:
 
     def write_fields(self, directory):
         """:meth:`fields` as VTK Lagrange cells: ``directory/displacement.pvd`` and,
-        if there are any, ``directory/fibres.pvd`` (collective: every rank calls it)."""
+        if there are any, ``directory/fibres.pvd``; a dynamic scene's displacement
+        over time ``motion.pvd``; mode shapes ``modes.pvd`` and ``buckling_modes.pvd``
+        (the mode number as time).  Collective: every rank calls it."""
+        directory = Path(directory)
         vector, scalars = self.fields()
-        compat.write_vtk(Path(directory) / "displacement.pvd", self.mesh, vector)
+        compat.write_vtk(directory / "displacement.pvd", self.mesh, vector)
         if scalars:
-            compat.write_vtk(Path(directory) / "fibres.pvd", self.mesh, scalars)
+            compat.write_vtk(directory / "fibres.pvd", self.mesh, scalars)
+        if self.snapshots:
+            compat.write_vtk_series(directory / "motion.pvd", self.mesh, [(t, [u]) for t, u in self.snapshots])
+        for name, shapes in (("modes", self.mode_shapes), ("buckling_modes", self.buckling_shapes)):
+            if shapes:
+                compat.write_vtk_series(directory / f"{name}.pvd", self.mesh,
+                                        [(k + 1, [u]) for k, u in enumerate(shapes)])
 
 
 def plot_load_curves(result, path):
@@ -342,9 +437,36 @@ def plot_load_curves(result, path):
     fig, axes = plt.subplots(1, max(1, len(names)), figsize=(4.2 * max(1, len(names)), 3.6), squeeze=False)
     for ax, name in zip(axes[0], names):
         ax.plot(series["t"], series[name], "o-", ms=3)
-        ax.set_xlabel("load parameter t")
+        ax.set_xlabel("time t" if result["energies"] else "load parameter t")
         ax.set_title(name)
         ax.grid(alpha=0.3)
+    fig.suptitle(result["scene"]["title"], fontsize=10)
+    fig.tight_layout()
+    postprocess.save_figure_atomic(fig, path)
+    plt.close(fig)
+
+
+def plot_energies(result, path):
+    """The energies of a dynamic run against time, and their balance's drift."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    e = result["energies"]
+    fig, (ax, drift) = plt.subplots(1, 2, figsize=(10, 3.8))
+    for key, label in (("kinetic", "kinetic T"), ("strain", "strain U"), ("external_work", "external work"),
+                       ("support_work", "support work"), ("damping_dissipation", "damping dissipation"),
+                       ("total", "T + U - W_ext - W_supports + D")):
+        if any(e[key]):
+            ax.plot(e["t"], e[key], "-", lw=2 if key == "total" else 1, label=label)
+    ax.set_xlabel("time t")
+    ax.set_ylabel("energy")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    scale = max(abs(v) for v in e["total"]) or 1.0
+    drift.plot(e["t"], [(v - e["total"][0]) / scale for v in e["total"]], "k-")
+    drift.set_xlabel("time t")
+    drift.set_ylabel("(E(t) - E(0)) / max |E|")
+    drift.grid(alpha=0.3)
     fig.suptitle(result["scene"]["title"], fontsize=10)
     fig.tight_layout()
     postprocess.save_figure_atomic(fig, path)
@@ -362,6 +484,8 @@ def run_scene(path, out, comm=MPI.COMM_WORLD, log=None, overrides=None) -> dict:
         postprocess.write_json(staging / "result.json", result, comm)
         if comm.rank == 0 and len(result["series"]["t"]) > 1 and len(result["series"]) > 1:
             plot_load_curves(result, staging / "load_curves.png")
+        if comm.rank == 0 and result["energies"]:
+            plot_energies(result, staging / "energies.png")
         if scene["output"]["vtk"]:
             sim.write_fields(Path(staging) / "fields")
     return result

@@ -27,10 +27,15 @@ SNES_OPTIONS = {
     "snes_rtol": 1e-10, "snes_atol": 1e-12, "snes_stol": 1e-11, "snes_max_it": 25,
 }
 
-# Proximal multipliers (energy.inextensibility_multiplier): the anchor follows
-# the solution until the weak constraint's residual |q - qbar| / step is below
-# PROXIMAL_TOL (a strain), in at most PROXIMAL_MAX_UPDATES further Newton solves.
-PROXIMAL_TOL, PROXIMAL_MAX_UPDATES = 1e-12, 50
+# The proximal step s of the multipliers (energy.inextensibility_multiplier), in
+# units of the augmentation r, in the two Newton solves of a load step
+# (Newton._solve_at).  The first keeps the tangent's multiplier block -1/(s r)
+# far from singular while the iterates stretch fibres whose tension is not
+# determined; the second, which starts at the first's solution, shrinks the
+# multipliers' error by about 1/(1 + s r sigma^2 / k) per iteration, sigma the
+# inf-sup constant of a multiplier mode and k the fibres' stiffness: slow for
+# the weakly controlled modes of fine meshes unless s is large.
+PROXIMAL_FACTORS = (30.0, 1e3)
 
 # The linear solver of each Newton iteration, by the scene's `solver.linear_solver`
 # (docs/scaling.md has the measurements behind the choice).
@@ -49,11 +54,21 @@ LINEAR_SOLVERS = {
 }
 
 
+def _set_state(problem, x) -> None:
+    """The state to ``x``, and the proximal multipliers' anchor with it while
+    ``problem.anchor_follows``: then ``F`` is the saddle-point residual itself and
+    ``dF/dx`` its tangent with the multiplier block kept regular
+    (:func:`energy.inextensibility_multiplier`)."""
+    compat.ghost_update(x)
+    compat.assign_vector(problem.state, x)
+    if problem.anchor_follows:
+        compat.assign_vector(problem.anchor, x)
+
+
 def assemble_residual(problem, x) -> None:
     """``problem.b = F(x)``; the rows of prescribed dofs hold ``x - g``."""
     start = time.perf_counter()
-    compat.ghost_update(x)
-    compat.assign_vector(problem.state, x)
+    _set_state(problem, x)
     compat.assemble_vector_into(problem.b, problem.residual_forms)
     compat.set_bc_residual(problem.b, problem.bcs, x)
     problem.timings.assembly += time.perf_counter() - start
@@ -64,8 +79,7 @@ def assemble_jacobian(problem, x=None) -> None:
     and columns replaced by identity."""
     start = time.perf_counter()
     if x is not None:
-        compat.ghost_update(x)
-        compat.assign_vector(problem.state, x)
+        _set_state(problem, x)
     compat.assemble_matrix_into(problem.A, problem.jacobian_forms, problem.bcs)
     problem.timings.assembly += time.perf_counter() - start
 
@@ -138,7 +152,83 @@ class StepFailed(RuntimeError):
     """Newton did not converge and step cutting ran out of tries."""
 
 
-class LoadStepper:
+class Newton:
+    """Newton (PETSc SNES) on ``problem``'s equations at one load or time:
+    ``residual(x)`` fills ``problem.b`` and ``jacobian(x)`` ``problem.A`` (default:
+    :func:`assemble_residual`, :func:`assemble_jacobian`).  ``linear_solver``
+    names one of :data:`LINEAR_SOLVERS`; ``options`` are PETSc options over
+    :data:`SNES_OPTIONS` and it, passed through under the prefix ``fibershell_<id>_``."""
+
+    def __init__(self, problem, options=None, linear_solver="direct", residual=None, jacobian=None):
+        self.problem = problem
+        residual = residual or (lambda x: assemble_residual(problem, x))
+        jacobian = jacobian or (lambda x: assemble_jacobian(problem, x))
+        self.snes = PETSc.SNES().create(problem.mesh.comm)
+        prefix = f"fibershell_{id(self)}_"
+        self.snes.setOptionsPrefix(prefix)
+        self._options = set_options(prefix, {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})})
+        self.snes.setFromOptions()
+        self.iterative = self.snes.getKSP().getType() != PETSc.KSP.Type.PREONLY
+        self.snes.setFunction(lambda snes, x, b: residual(x), problem.b)
+        self.snes.setJacobian(lambda snes, x, A, P: jacobian(x), problem.A)
+        self.snes.setConvergenceHistory()
+        self.x = compat.petsc_vector(problem.state).copy()
+
+    def close(self):
+        """Remove this solver's PETSc options (:func:`clear_options`) and destroy its SNES."""
+        clear_options(self._options)
+        self._options = []
+        self.snes.destroy()
+
+    def _solve_at(self, t, guess) -> tuple[bool, int, int]:
+        """Newton at load ``t`` from ``guess``: (converged, Newton iterations, Krylov iterations).
+
+        Proximal multipliers (``problem.anchor``) take two Newton solves.  The first
+        keeps the anchor at the last converged multipliers: where ``q`` is not
+        determined (fibres held at both ends) the anchor fixes it, while the
+        iterates stretch such fibres.  The second starts from that solution and
+        moves the anchor to every iterate, so it converges to the saddle point
+        itself, with the larger proximal step of :data:`PROXIMAL_FACTORS`."""
+        p = self.problem
+        p.t.value = t
+        p.update_boundary_values()
+        guess.copy(self.x)
+        compat.set_bc_values(self.x, p.bcs)
+        anchor = compat.petsc_vector(p.anchor).copy() if p.anchor is not None else None
+        ok, its, linear_its = self._newton()
+        if ok and anchor is not None:
+            # the second solve's target is the first's, |F| <= rtol |F(guess)|: its own
+            # start is already close to it
+            rtol, atol, stol, max_it = self.snes.getTolerances()
+            first = self.snes.getConvergenceHistory()[0][0]
+            self.snes.setTolerances(atol=max(atol, rtol * first))
+            p.anchor_follows, p.proximal_factor.value = True, PROXIMAL_FACTORS[1]
+            try:
+                ok, more, more_linear = self._newton()
+            finally:
+                p.anchor_follows, p.proximal_factor.value = False, PROXIMAL_FACTORS[0]
+                self.snes.setTolerances(atol=atol)
+            its, linear_its = its + more, linear_its + more_linear
+        if ok:
+            compat.assign_vector(p.state, self.x)
+        elif anchor is not None:
+            compat.assign_vector(p.anchor, anchor)
+        if anchor is not None:
+            anchor.destroy()
+        return ok, its, linear_its
+
+    def _newton(self) -> tuple[bool, int, int]:
+        p = self.problem
+        start, assembly_before = time.perf_counter(), p.timings.assembly
+        self.snes.solve(None, self.x)
+        # the linear solves: SNES time less the assembly done in its callbacks
+        p.timings.solve += time.perf_counter() - start - (p.timings.assembly - assembly_before)
+        reason, its = self.snes.getConvergedReason(), self.snes.getIterationNumber()
+        ok = reason > 0 and np.isfinite(self.snes.getFunctionNorm())
+        return ok, its, self.snes.getLinearSolveIterations()
+
+
+class LoadStepper(Newton):
     """Newton (PETSc SNES) along the load path ``t: 0 -> 1``.
 
     ``steps`` equal steps are tried; a diverged step is retried with half the
@@ -154,34 +244,17 @@ class LoadStepper:
     equilibrium, since ``J`` is orientation-blind).  ``linear=True`` solves the
     geometrically linear problem: the tangent predictor from the reference
     state to ``t = 1`` is the answer (one linear solve, no Newton).
-    ``linear_solver`` names one of :data:`LINEAR_SOLVERS`; ``options`` are PETSc
-    options over :data:`SNES_OPTIONS` and it, passed through under the prefix
-    ``fibershell_<id>_``.
+    ``options`` and ``linear_solver`` as for :class:`Newton`.
     """
 
     def __init__(self, problem, steps=1, max_cuts=6, options=None, log=print,
                  easy_iterations=5, linear_solver="direct", linear=False):
-        self.problem, self.steps, self.max_cuts, self.log = problem, steps, max_cuts, log
+        super().__init__(problem, options, linear_solver)
+        self.steps, self.max_cuts, self.log = steps, max_cuts, log
         self.linear = linear
         self.easy_iterations = easy_iterations
         self.min_step = 1.0 / steps / 2 ** max_cuts
-        comm = problem.mesh.comm
-        self.snes = PETSc.SNES().create(comm)
-        prefix = f"fibershell_{id(self)}_"
-        self.snes.setOptionsPrefix(prefix)
-        self._options = set_options(prefix, {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})})
-        self.snes.setFromOptions()
-        self.iterative = self.snes.getKSP().getType() != PETSc.KSP.Type.PREONLY
-        self.snes.setFunction(lambda snes, x, b: assemble_residual(problem, x), problem.b)
-        self.snes.setJacobian(lambda snes, x, A, P: assemble_jacobian(problem, x), problem.A)
-        self.x = compat.petsc_vector(problem.state).copy()
         self.history = []   # one dict per converged step
-
-    def close(self):
-        """Remove this stepper's PETSc options (:func:`clear_options`) and destroy its SNES."""
-        clear_options(self._options)
-        self._options = []
-        self.snes.destroy()
 
     def _residual_norm(self, t, state) -> float:
         """|F| at load ``t`` and ``state`` (boundary values imposed)."""
@@ -213,47 +286,6 @@ class LoadStepper:
         p.timings.solve += time.perf_counter() - start
         guess.axpy(1.0, saved)
         compat.ghost_update(guess)
-
-    def _solve_at(self, t, guess) -> tuple[bool, int, int]:
-        """Newton at load ``t`` from ``guess``: (converged, Newton iterations, Krylov iterations).
-
-        With proximal multipliers (``problem.anchor``) Newton is repeated with the
-        anchor moved to the last solution until the multipliers stop changing
-        (:data:`PROXIMAL_TOL`): the weak constraint then holds as exactly as
-        Newton solves.  The Newton iterations of every solve are counted."""
-        p = self.problem
-        p.t.value = t
-        p.update_boundary_values()
-        guess.copy(self.x)
-        compat.set_bc_values(self.x, p.bcs)
-        # The anchor starts from the last converged multipliers, never from the guess:
-        # where q is not determined (forces that do no work) the anchor is what fixes it.
-        anchor = compat.petsc_vector(p.anchor).copy() if p.anchor is not None else None
-        ok, its, linear_its = self._newton()
-        for _ in range(PROXIMAL_MAX_UPDATES if p.anchor is not None else 0):
-            if not ok or p.move_anchor(self.x) <= PROXIMAL_TOL:
-                break
-            ok, more, more_linear = self._newton()
-            its, linear_its = its + more, linear_its + more_linear
-        else:
-            ok = ok and p.anchor is None
-        if ok:
-            compat.assign_vector(p.state, self.x)
-        elif anchor is not None:
-            compat.assign_vector(p.anchor, anchor)
-        if anchor is not None:
-            anchor.destroy()
-        return ok, its, linear_its
-
-    def _newton(self) -> tuple[bool, int, int]:
-        p = self.problem
-        start, assembly_before = time.perf_counter(), p.timings.assembly
-        self.snes.solve(None, self.x)
-        # the linear solves: SNES time less the assembly done in its callbacks
-        p.timings.solve += time.perf_counter() - start - (p.timings.assembly - assembly_before)
-        reason, its = self.snes.getConvergedReason(), self.snes.getIterationNumber()
-        ok = reason > 0 and np.isfinite(self.snes.getFunctionNorm())
-        return ok, its, self.snes.getLinearSolveIterations()
 
     def run(self, on_step=None):
         """Walk the load path; ``on_step(t)`` is called after every converged step.

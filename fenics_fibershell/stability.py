@@ -81,14 +81,21 @@ class Inertia:
                 "point or a zero-energy mode; stability cannot be decided")
 
 
-def tangent_inertia(K, expected_negative: int, comm) -> Inertia:
-    """Inertia of ``(K + K^T)/2`` for an assembled PETSc tangent ``K``."""
-    start = time.perf_counter()
+def symmetric_part(K):
+    """``(K + K^T)/2`` of an assembled PETSc matrix, as a new matrix."""
     S = K.copy()
     Kt = K.transpose(PETSc.Mat())           # a new matrix (without one petsc4py transposes in place)
     S.axpy(1.0, Kt, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+    Kt.destroy()
     S.scale(0.5)
     S.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+    return S
+
+
+def tangent_inertia(K, expected_negative: int, comm) -> Inertia:
+    """Inertia of ``(K + K^T)/2`` for an assembled PETSc tangent ``K``."""
+    start = time.perf_counter()
+    S = symmetric_part(K)
     ksp = PETSc.KSP().create(comm)
     prefix = f"fibershell_inertia_{id(ksp)}_"
     ksp.setOptionsPrefix(prefix)
@@ -98,7 +105,7 @@ def tangent_inertia(K, expected_negative: int, comm) -> Inertia:
     ksp.setUp()
     negative, zero, positive = ksp.getPC().getFactorMatrix().getInertia()
     clear_options(keys)
-    ksp.destroy(), S.destroy(), Kt.destroy()
+    ksp.destroy(), S.destroy()
     return Inertia(int(negative), int(zero), int(positive), expected_negative, time.perf_counter() - start)
 
 

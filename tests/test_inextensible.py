@@ -62,8 +62,8 @@ def test_fibres_held_at_both_ends_carry_an_undetermined_tension():
 @pytest.mark.parametrize("augmentation, rtol", [("auto", 1e-10), (0.0, 1e-13), (2e4, 1e-10)])
 def test_inextensible_uniaxial_exact(augmentation, rtol):
     """Homogeneous: the constraint holds pointwise, so the augmentation changes the
-    solution only through the proximal updates' stopping test (measured 5.6e-11
-    with the default r = 100 x 2 = 200, 2.9e-15 with the plain multiplier)."""
+    solution only through the second Newton solve's stopping test (measured
+    1.5e-12 with the default r = 100 x 2 = 200, 2.9e-15 with the plain multiplier)."""
     scene = variant("inextensible.toml", {"energy[1].augmentation": augmentation})
     result = Simulation(scene, comm, **quiet).run()
     assert result["status"] == "ok" and result["stability"]["verdict"] == "stable"

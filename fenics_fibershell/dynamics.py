@@ -1,0 +1,346 @@
+"""Implicit dynamics: the theory's inertia term, integrated in time by generalized-alpha.
+
+With the inertial virtual work ``G_in = int rho0 a . v dA`` (director inertia
+neglected, :mod:`modes`) the semi-discrete momentum balance is
+
+    M a + C v + R(x, t) = 0,
+
+``R`` the static residual (internal minus external forces, at physical time
+``t``), ``M`` the consistent mass matrix and ``C = c_M M + c_K K0`` optional
+Rayleigh damping (``K0`` the tangent at the initial state).  Generalized-alpha
+(Chung & Hulbert, J. Appl. Mech. 60 (1993) 371) weights the balance between the
+step's ends,
+
+    M a_(n+1-am) + C v_(n+1-af) + (1 - af) R(x_(n+1), t_(n+1)) + af R(x_n, t_n) = 0,
+
+with Newmark's updates ``x_(n+1) = x_n + dt v_n + dt^2 ((1/2 - beta) a_n + beta a_(n+1))``,
+``v_(n+1) = v_n + dt ((1 - gamma) a_n + gamma a_(n+1))`` and, from the spectral
+radius ``rho_inf`` at infinite frequency, ``am = (2 rho_inf - 1)/(rho_inf + 1)``,
+``af = rho_inf/(rho_inf + 1)``, ``gamma = 1/2 - am + af``, ``beta = (1 - am + af)^2/4``:
+second order, unconditionally stable, and dissipating the highest modes by
+``rho_inf`` per step (``rho_inf = 1`` is the trapezoidal rule, Newmark's average
+acceleration, which dissipates nothing).  The residual is weighted at the ends
+rather than evaluated at an intermediate state, so ``R`` is exactly the static
+solver's and a constraint ``g = 0`` that holds at ``t_n`` holds at ``t_(n+1)``.
+
+Energies (``result.json``'s time series): the kinetic ``T = v.M v/2``; the
+strain energy ``U``, the work of the internal forces, by Simpson's rule over
+each step (one residual at the step's midpoint; from the reference state to the
+initial state by Gauss-Legendre), and in the same way the external work of
+the loads; the work of the supports on prescribed motions; the damping
+dissipation ``int v.C v dt`` (trapezoidal).  Their balance
+``T + U - W_ext - W_supports + D`` stays at its initial value up to the
+integrator's own dissipation (none for ``rho_inf = 1`` but an ``O(dt^2)``
+drift on nonlinear problems).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from petsc4py import PETSc
+
+from . import compat
+from .solver import LinearSolver, Newton, StepFailed, assemble_jacobian, assemble_residual
+
+SAME = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
+
+
+@dataclass(frozen=True)
+class GeneralizedAlpha:
+    """Chung & Hulbert's parameters for the spectral radius ``rho_inf`` in [0, 1]."""
+    rho_inf: float
+
+    @property
+    def alpha_m(self) -> float:
+        return (2 * self.rho_inf - 1) / (self.rho_inf + 1)
+
+    @property
+    def alpha_f(self) -> float:
+        return self.rho_inf / (self.rho_inf + 1)
+
+    @property
+    def gamma(self) -> float:
+        return 0.5 - self.alpha_m + self.alpha_f
+
+    @property
+    def beta(self) -> float:
+        return 0.25 * (1 - self.alpha_m + self.alpha_f) ** 2
+
+    def amplification(self, omega_dt: float) -> np.ndarray:
+        """The one-step map of ``(x, dt v, dt^2 a)`` for the undamped oscillator
+        ``a + omega^2 x = 0`` with ``omega dt = omega_dt``."""
+        am, af, g, b, w2 = self.alpha_m, self.alpha_f, self.gamma, self.beta, omega_dt ** 2
+        # unknowns (x1, v1, a1) in units of (1, dt, dt^2); rows: Newmark x, Newmark v, balance
+        lhs = np.array([[1.0, 0.0, -b], [0.0, 1.0, -g], [(1 - af) * w2, 0.0, 1 - am]])
+        rhs = np.array([[1.0, 1.0, 0.5 - b], [0.0, 1.0, 1 - g], [-af * w2, 0.0, -am]])
+        return np.linalg.solve(lhs, rhs)
+
+    def spectral_radius(self, omega_dt: float) -> float:
+        """Largest modulus of :meth:`amplification`'s eigenvalues: the amplitude
+        ratio per step of a free vibration at ``omega dt``."""
+        return float(np.max(np.abs(np.linalg.eigvals(self.amplification(omega_dt)))))
+
+
+class TimeStepper(Newton):
+    """Generalized-alpha from ``t = 0`` to ``t_end`` in steps ``dt`` (physical time).
+
+    ``mass`` is the :class:`modes.MassMatrix`; ``damping = (c_M, c_K)`` the Rayleigh coefficients (1/time, time).  The initial
+    state is ``problem.state``, the initial velocity ``velocity`` (a PETSc vector
+    of the state's layout, or None for rest); the initial acceleration solves the
+    balance at ``t = 0``.  A step whose Newton diverges is retried with half the
+    step, at most ``max_cuts`` times in a row, and the step grows back to ``dt``
+    after easy ones, as in :class:`solver.LoadStepper`.  ``options`` and
+    ``linear_solver`` as for :class:`solver.Newton`."""
+
+    def __init__(self, problem, mass, dt, t_end, rho_inf=1.0, damping=(0.0, 0.0), max_cuts=6,
+                 options=None, log=print, linear_solver="direct", velocity=None, easy_iterations=4):
+        super().__init__(problem, options, linear_solver, residual=self._residual, jacobian=self._jacobian)
+        self.scheme = GeneralizedAlpha(rho_inf)
+        self.dt, self.t_end, self.max_cuts, self.log = dt, t_end, max_cuts, log
+        self.min_step, self.easy_iterations = dt / 2 ** max_cuts, easy_iterations
+        self.mass = mass
+        self.M_full = mass.assemble()                  # every dof's mass: kinetic energy
+        self.M = self.M_full.copy()                         # the balance's rows: none at prescribed dofs
+        self._prescribed = compat.bc_dofs(problem.W, problem.bcs)
+        compat.zero_rows(self.M, self._prescribed)
+        self.C = self._damping(*damping)
+        x = compat.petsc_vector(problem.state)
+        self.x_n = x.copy()
+        self.v_n = velocity.copy() if velocity is not None else x.duplicate()
+        if velocity is None:
+            self.v_n.zeroEntries()
+        self.a_n, self.R_n = x.duplicate(), x.duplicate()
+        self._work = [x.duplicate() for _ in range(2)]   # the step's end acceleration, velocity
+        self.h = dt                                        # the current step
+        self.t = 0.0
+        self.history = []
+
+    # -- matrices ----------------------------------------------------------------
+    def _damping(self, c_M, c_K):
+        if c_M == 0.0 and c_K == 0.0:
+            return None
+        C = self.M.copy()
+        C.scale(c_M)
+        if c_K:
+            p = self.problem
+            assemble_jacobian(p, compat.petsc_vector(p.state))
+            K0 = p.A.copy()
+            # neither prescribed dofs nor multipliers damp
+            q = [compat.owned_global_dofs(p.W, k + 1) for k in range(len(p.q))]
+            compat.zero_rows(K0, np.concatenate([self._prescribed, *q]).astype(np.int32), columns=True)
+            C.axpy(c_K, K0, structure=SAME)
+            K0.destroy()
+        return C
+
+    # -- the step's equations ------------------------------------------------------
+    def _end_rates(self, x, a, v):
+        """Newmark's acceleration ``a`` and velocity ``v`` at the step's end for state ``x``."""
+        s, h = self.scheme, self.h
+        x.copy(a)
+        a.axpy(-1.0, self.x_n)
+        a.axpy(-h, self.v_n)
+        a.scale(1.0 / (s.beta * h * h))
+        a.axpy(-(0.5 / s.beta - 1.0), self.a_n)
+        self.v_n.copy(v)
+        v.axpy(h * (1 - s.gamma), self.a_n)
+        v.axpy(h * s.gamma, a)
+
+    def _residual(self, x):
+        s, p = self.scheme, self.problem
+        assemble_residual(p, x)
+        b = p.b
+        b.scale(1 - s.alpha_f)
+        b.axpy(s.alpha_f, self.R_n)
+        a, v = self._work
+        self._end_rates(x, a, v)
+        a.scale(1 - s.alpha_m)
+        a.axpy(s.alpha_m, self.a_n)
+        self.M.multAdd(a, b, b)
+        if self.C is not None:
+            v.scale(1 - s.alpha_f)
+            v.axpy(s.alpha_f, self.v_n)
+            self.C.multAdd(v, b, b)
+
+    def _jacobian(self, x):
+        s, p, h = self.scheme, self.problem, self.h
+        assemble_jacobian(p, x)
+        p.A.scale(1 - s.alpha_f)
+        p.A.axpy((1 - s.alpha_m) / (s.beta * h * h), self.M, structure=SAME)
+        if self.C is not None:
+            p.A.axpy((1 - s.alpha_f) * s.gamma / (s.beta * h), self.C, structure=SAME)
+
+    # -- running --------------------------------------------------------------------
+    def _forces(self, x, t):
+        """``(f_int, r_loads)`` at state ``x`` and time ``t``: the internal forces and
+        the loads' residual ``-f_ext``, every dof (no boundary rows).  Leaves the
+        problem's state at ``x``."""
+        p = self.problem
+        p.t.value = t
+        compat.ghost_update(x)
+        compat.assign_vector(p.state, x)
+        f_int, r_loads = x.duplicate(), x.duplicate()
+        compat.assemble_vector_into(f_int, p.internal_forms)
+        compat.assemble_vector_into(r_loads, p.load_forms)
+        return f_int, r_loads
+
+    def _initial_strain_energy(self, points=8) -> float:
+        """``U(x0) = int_0^1 f_int(s x0) . x0 ds`` by Gauss-Legendre (the internal forces
+        are conservative: the straight path in state space is as good as any)."""
+        s, w = np.polynomial.legendre.leggauss(points)
+        energy, trial = 0.0, self.x_n.duplicate()
+        for node, weight in zip(0.5 * (s + 1), 0.5 * w):
+            self.x_n.copy(trial)
+            trial.scale(node)
+            f_int, r_loads = self._forces(trial, 0.0)
+            energy += weight * f_int.dot(self.x_n)
+            f_int.destroy(), r_loads.destroy()
+        trial.destroy()
+        compat.assign_vector(self.problem.state, self.x_n)
+        return energy
+
+    def _initial_acceleration(self):
+        """``M a0 = -R(x0, 0) - C v0`` on the free displacement dofs; zero at
+        prescribed dofs (a prescribed motion starts without acceleration) and
+        multipliers (massless)."""
+        p = self.problem
+        p.t.value = 0.0
+        p.update_boundary_values()
+        assemble_residual(p, self.x_n)
+        p.b.copy(self.R_n)
+        rhs = p.b.copy()
+        rhs.scale(-1.0)
+        if self.C is not None:
+            rhs.axpy(-1.0, self.C * self.v_n)
+        massless = np.concatenate([self._prescribed] + [compat.owned_global_dofs(p.W, k + 1)
+                                                        for k in range(len(p.q))]).astype(np.int32)
+        M = self.M.copy()
+        compat.zero_rows(M, massless, diagonal=1.0, columns=True)
+        rhs.setValues(massless, np.zeros(len(massless)))
+        rhs.assemble()
+        solver = LinearSolver(p.mesh.comm)
+        solver.factor(M)
+        solver.solve(rhs, self.a_n)
+        solver.close()
+        M.destroy(), rhs.destroy()
+
+    def _energy_terms(self, v, a, f_int, r_loads):
+        """Kinetic energy and the support forces ``(M a + C v + f_int + r_loads)`` at the
+        prescribed dofs (the force the supports exert on the sheet)."""
+        kinetic = 0.5 * v.dot(self.M_full * v)
+        support = self.M_full * a
+        if self.C is not None:
+            support.axpy(1.0, self.C * v)
+        support.axpy(1.0, f_int)
+        support.axpy(1.0, r_loads)
+        mask = support.duplicate()
+        mask.setValues(self._prescribed, np.ones(len(self._prescribed)))
+        mask.assemble()
+        support.pointwiseMult(support, mask)
+        mask.destroy()
+        return kinetic, support
+
+    def run(self, on_step=None):
+        """Integrate to ``t_end``; ``on_step(t)`` after every converged step.  Returns
+        the energies' time series (dict of lists, key ``t`` the times).
+
+        Raises :class:`solver.StepFailed` (the last converged state stays in ``u``)."""
+        p, s = self.problem, self.scheme
+        start = time.perf_counter()
+        self._initial_acceleration()
+        f_int, r_loads = self._forces(self.x_n, 0.0)
+        kinetic, support = self._energy_terms(self.v_n, self.a_n, f_int, r_loads)
+        strain = self._initial_strain_energy()
+        e = {"t": [0.0], "kinetic": [kinetic], "strain": [strain], "external_work": [0.0],
+             "support_work": [0.0], "damping_dissipation": [0.0]}
+        self.log(f"  initial state: kinetic {kinetic:.6g}, strain {strain:.6g} "
+                 f"({time.perf_counter() - start:.1f} s)")
+        t, cuts, damping_power = 0.0, 0, self._damping_power(self.v_n)
+        x_new, a_new, v_new, guess = (self.x_n.duplicate() for _ in range(4))
+        while t < self.t_end * (1 - 1e-12):
+            self.h = min(self.h, self.t_end - t)
+            self.t, h = t, self.h
+            self._predict(guess)
+            ok, its, linear_its = self._solve_at(t + h, guess)
+            if not ok:
+                compat.assign_vector(p.state, self.x_n)
+                cuts += 1
+                if cuts > self.max_cuts or 0.5 * h < self.min_step:
+                    raise StepFailed(f"Newton diverged at time {t + h:.6g} after {cuts - 1} step cuts "
+                                     f"(step {h:.3g}, smallest allowed {self.min_step:.3g}; last converged "
+                                     f"t = {t:.6g}, SNES reason {self.snes.getConvergedReason()})")
+                self.h = 0.5 * h
+                self.log(f"  step to t = {t + h:.6g} diverged ({its} its): cutting to dt = {self.h:.4g}")
+                continue
+            self.x.copy(x_new)
+            self._end_rates(x_new, a_new, v_new)
+            # energies over the step: Simpson for the forces' work, trapezoidal for damping
+            dx = x_new - self.x_n
+            mid = self.x_n + 0.5 * dx
+            f_mid, r_mid = self._forces(mid, t + 0.5 * h)
+            f_new, r_new = self._forces(x_new, t + h)
+            kinetic, support_new = self._energy_terms(v_new, a_new, f_new, r_new)
+            new_damping_power = self._damping_power(v_new)
+            e["t"].append(t + h)
+            e["kinetic"].append(kinetic)
+            e["strain"].append(e["strain"][-1] + dx.dot(f_int + 4 * f_mid + f_new) / 6)
+            e["external_work"].append(e["external_work"][-1] - dx.dot(r_loads + 4 * r_mid + r_new) / 6)
+            e["support_work"].append(e["support_work"][-1] + 0.5 * dx.dot(support + support_new))
+            e["damping_dissipation"].append(e["damping_dissipation"][-1] + 0.5 * h * (damping_power + new_damping_power))
+            for vec in (dx, mid, f_mid, r_mid, f_int, r_loads, support):
+                vec.destroy()
+            f_int, r_loads, support, damping_power = f_new, r_new, support_new, new_damping_power
+            # the new state becomes the step's start
+            x_new.copy(self.x_n), v_new.copy(self.v_n), a_new.copy(self.a_n)
+            p.t.value = t + h
+            assemble_residual(p, self.x_n)
+            p.b.copy(self.R_n)
+            t, cuts = t + h, 0
+            if its <= self.easy_iterations:
+                self.h = min(2 * self.h, self.dt)
+            self.history.append({"t": t, "newton_iterations": its, "linear_iterations": linear_its})
+            self.log(f"  t = {t:.6g}: {its} Newton iterations, kinetic {kinetic:.4g}, "
+                     f"total {self.total(e)[-1]:.6g}")
+            if on_step is not None:
+                on_step(t)
+        self.t = t
+        e["total"] = self.total(e)
+        return e
+
+    def _predict(self, guess):
+        """The start of Newton: the state moved on at constant velocity, or also at
+        constant acceleration, whichever leaves the smaller residual.  A started
+        sheet that is not in equilibrium has an initial acceleration in its stiff
+        (membrane) directions too, and moving on with it can leave Newton far
+        outside its basin; the constant-velocity start leaves residual ``R_n``."""
+        p, h = self.problem, self.h
+        p.t.value = self.t + h
+        p.update_boundary_values()
+        best = None
+        for acceleration in (0.0, 0.5 * h * h):
+            trial = self.x_n.copy()
+            trial.axpy(h, self.v_n)
+            trial.axpy(acceleration, self.a_n)
+            compat.set_bc_values(trial, p.bcs)
+            self._residual(trial)
+            norm = p.b.norm()
+            if best is None or norm < best:
+                best = norm
+                trial.copy(guess)
+            trial.destroy()
+
+    def _damping_power(self, v) -> float:
+        return v.dot(self.C * v) if self.C is not None else 0.0
+
+    @staticmethod
+    def total(e) -> list:
+        """``T + U - W_ext - W_supports + D`` at every recorded time."""
+        return [k + u - w - ws + d for k, u, w, ws, d in zip(e["kinetic"], e["strain"], e["external_work"],
+                                                            e["support_work"], e["damping_dissipation"])]
+
+    def close(self):
+        super().close()
+        for m in (self.M_full, self.M, self.C):
+            if m is not None:
+                m.destroy()

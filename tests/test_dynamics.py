@@ -1,0 +1,197 @@
+"""Vibration modes and time integration against closed forms (docs/dynamics.md
+derives each reference).
+
+``[modes]`` solves ``K phi = omega^2 M phi`` about the reference or the final
+state; ``[dynamics]`` integrates ``M a + R(x, t) = 0`` by generalized-alpha.
+The references are the classical linear ones: Euler-Bernoulli beams, Navier's
+plate, the taut string with bending stiffness, and generalized-alpha's own
+amplification matrix.
+"""
+import math
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fenics_fibershell import compat, dynamics, modes
+from fenics_fibershell.scene import SceneError
+from fenics_fibershell.simulation import Simulation
+from scenes import variant
+
+comm = MPI.COMM_WORLD
+quiet = {"log": lambda m: None}
+BEAM_ROOTS = (1.875104, 4.694091, 7.854757)       # cos(bL) cosh(bL) = -1: the clamped-free beam
+EI, L = 100.0, 10.0                                # cantilever_roll.toml: E b t^3 / 12 with b = 1
+
+
+def beam_omega(n, stiffness, mass_per_length, length):
+    """Euler-Bernoulli cantilever: (beta_n L)^2 sqrt(EI / (m L^4))."""
+    return BEAM_ROOTS[n] ** 2 * math.sqrt(stiffness / (mass_per_length * length ** 4))
+
+
+def value_at(function, point):
+    """A Function's value at a reference point, on every rank."""
+    return next(v for v in comm.allgather(compat.point_value(function, point)) if v is not None)
+
+
+def out_of_plane(shape, points):
+    """A mode shape that moves only along z at ``points``."""
+    return all(np.max(np.abs(value_at(shape, p)[:2])) < 1e-6 for p in points)
+
+
+def test_cantilever_bending_frequencies_against_euler_bernoulli():
+    """Koiter strip, L/t = 100, nu = 0, 16 x 1 P3: the first three bending
+    frequencies within 0.3% of Euler-Bernoulli (measured 1.6e-7, 4.1e-6, 3.0e-5;
+    torsion and in-plane bending modes lie between them)."""
+    scene = variant("cantilever_roll.toml", {"boundary[1].M": 0.0,
+                                             "modes": {"count": 8, "about": "reference", "rho0": 1.0}})
+    sim = Simulation(scene, comm, **quiet)
+    omega = sim.run()["modes"]["omega"]
+    bending = [k for k, s in enumerate(sim.mode_shapes)
+               if out_of_plane(s, ([L, 0.5, 0.0], [5.0, 0.5, 0.0]))
+               and abs(value_at(s, [L, 0.0, 0.0])[2] - value_at(s, [L, 1.0, 0.0])[2])
+               < 1e-2 * abs(value_at(s, [L, 0.5, 0.0])[2])]            # not torsion
+    assert len(bending) >= 3, omega
+    for n, k in enumerate(bending[:3]):
+        assert abs(omega[k] / beam_omega(n, EI, 1.0, L) - 1) < 3e-3, (n, omega[k])
+
+
+def test_navier_plate_first_four_modes():
+    """Simply supported 1 x 1.5 Kirchhoff plate (nu = 0.3), 8 x 12 P3: the first
+    four frequencies pi^2 (m^2/a^2 + n^2/b^2) sqrt(D/rho0) within 0.5% (measured
+    3.2e-4, 1.2e-3, 1.2e-3, 2.3e-3; 4.0e-3 .. 2.3e-2 on 4 x 6)."""
+    result = Simulation(variant("navier_plate.toml"), comm, **quiet).run()
+    D = 1e6 * 0.01 ** 3 / (12 * (1 - 0.3 ** 2))
+    navier = sorted(math.pi ** 2 * (m * m + n * n / 1.5 ** 2) * math.sqrt(D) for m in (1, 2, 3) for n in (1, 2, 3))
+    for computed, expected in zip(result["modes"]["omega"], navier[:4]):
+        assert abs(computed / expected - 1) < 5e-3, (computed, expected)
+
+
+@pytest.mark.parametrize("beta_g", [1e-4, 1e-3, 1e-2])
+def test_inplane_bending_frequency_of_the_fibre_strip(beta_g):
+    """The flagship strip (in-plane, fibres along it): its first frequency against
+    the beam with EI = 2 mu W^3/12 + beta_g W and mass rho0 W per length, the
+    dynamic twin of the demo's static check (measured: see docs/dynamics.md)."""
+    from fenics_fibershell.scene import load
+    from fenics_fibershell.verify import BENCHMARKS
+    scene = load(BENCHMARKS.parent / "inplane_bending_strip.toml",
+                 {"parameters.beta_g": beta_g, "modes": {"count": 1, "about": "reference", "rho0": 1.0}})
+    mu, W, Lx = (scene["parameters"][k] for k in ("mu", "W", "Lx"))
+    omega = Simulation(scene, comm, **quiet).run()["modes"]["omega"][0]
+    beam = beam_omega(0, 2 * mu * W ** 3 / 12 + beta_g * W, W, Lx)
+    assert abs(omega / beam - 1) < 1e-2, (omega, beam)
+
+
+L_STRIP, W_STRIP = 1.0, 0.2           # prestressed_strip.toml
+
+
+@pytest.mark.parametrize("beta", [0.05, 1e-6])
+def test_prestressed_strip_frequency_rises_with_the_tension(beta):
+    """Fibre strip stretched by d/L = 1e-3 between hinged ends, modes about the
+    stretched state: omega_1^2 = (pi/L)^2 F/(lambda rho0 W) + (pi/L)^4 beta/rho0,
+    F the computed end force; beta = 1e-6 is the string limit (bending 2e-5 of
+    the total).  Measured 2.6e-7 (beta = 0.05)."""
+    scene = variant("prestressed_strip.toml", {"parameters.beta": beta})
+    sim = Simulation(scene, comm, **quiet)
+    result = sim.run()
+    F, lam = result["outputs"]["F"], 1 + scene["parameters"]["d"]
+    string = (math.pi / L_STRIP) ** 2 * F / (lam * W_STRIP)      # rho0 = 1
+    expected = math.sqrt(string + (math.pi / L_STRIP) ** 4 * beta)
+    transverse = [w for w, s in zip(result["modes"]["omega"], sim.mode_shapes)
+                  if out_of_plane(s, ([0.5, 0.1, 0.0], [0.25, 0.05, 0.0]))]
+    assert transverse, result["modes"]["omega"]
+    assert abs(transverse[0] / expected - 1) < 1e-3, (transverse[0], expected)
+
+
+def first_mode_vibration(cells, periods_steps, rho_inf, periods=3, amplitude=1e-3):
+    """The cantilever started from rest in its first mode (tip deflection
+    ``amplitude``): tip deflections over ``periods`` with ``periods_steps`` steps
+    per modal period; returns (times, tips, modal period, stepper history)."""
+    scene = variant("cantilever_roll.toml", {"geometry.cells": [cells, 1], "boundary[1].M": 0.0})
+    sim = Simulation(scene, comm, **quiet)
+    p = sim.problem
+    compiled = p.compile(extra=[("mass", compat.expand(modes.mass_form(p, sim.value(1.0))))])
+    mass = modes.MassMatrix(p, compiled["mass"])
+    found = modes.vibration_modes(p, mass, count=1)
+    period = 2 * math.pi / found.omega[0]
+    phi = found.vectors[0]
+    compat.assign_vector(p.state, phi)
+    phi.scale(amplitude / value_at(p.displacement(), [L, 0.5, 0.0])[2])
+    compat.assign_vector(p.state, phi)
+    stepper = dynamics.TimeStepper(p, mass, period / periods_steps, periods * period, rho_inf=rho_inf, **quiet)
+    tips = [amplitude]
+    energies = stepper.run(on_step=lambda t: tips.append(value_at(p.displacement(), [L, 0.5, 0.0])[2]))
+    stepper.close()
+    return np.array(energies["t"]), np.array(tips), period, energies
+
+
+def measured_period(t, w):
+    """Mean spacing of the downward zero crossings (linear interpolation)."""
+    crossings = [t[k] - w[k] * (t[k + 1] - t[k]) / (w[k + 1] - w[k]) for k in range(len(w) - 1) if w[k] > 0 >= w[k + 1]]
+    return float(np.mean(np.diff(crossings)))
+
+
+@pytest.mark.parametrize("rho_inf", [1.0, 0.5])
+def test_free_vibration_period_converges_at_second_order(rho_inf):
+    """Started from the first mode: the period agrees with the modal one, its
+    error falls by 4 when dt halves (measured rho_inf = 1: 8.2e-3, 2.1e-3 at 20
+    and 40 steps per period, the trapezoidal rule's (omega dt)^2/12)."""
+    errors = []
+    for n in (20, 40):
+        t, w, period, _ = first_mode_vibration(8, n, rho_inf)
+        errors.append(measured_period(t, w) / period - 1)
+    order = math.log2(errors[0] / errors[1])
+    assert 1.8 < order < 2.2, errors
+    if rho_inf == 1.0:
+        assert abs(errors[0] / ((2 * math.pi / 20) ** 2 / 12) - 1) < 0.02, errors
+
+
+def test_numerical_dissipation_follows_the_spectral_radius():
+    """rho_inf = 0.5 at 10 steps per period: the energy after 3 periods against
+    the amplification matrix's spectral radius, rho(omega dt)^(2 steps)."""
+    steps = 10
+    t, w, period, energies = first_mode_vibration(8, steps, 0.5)
+    scheme = dynamics.GeneralizedAlpha(0.5)
+    expected = scheme.spectral_radius(2 * math.pi / steps) ** (2 * 3 * steps)
+    measured = energies["total"][-1] / energies["total"][0]
+    assert abs(measured / expected - 1) < 0.02, (measured, expected)
+    assert measured < 0.99       # it does dissipate
+
+
+def test_trapezoidal_rule_has_no_dissipation():
+    """rho_inf = 1: the spectral radius is 1 at every omega dt, and the linear free
+    vibration keeps its energy to 1e-6 over three periods."""
+    scheme = dynamics.GeneralizedAlpha(1.0)
+    assert all(abs(scheme.spectral_radius(w) - 1) < 1e-12 for w in (0.1, 1.0, 10.0, 1e3))
+    for rho_inf in (0.0, 0.5, 0.9):     # rho_inf is the limit at infinite omega dt
+        assert abs(dynamics.GeneralizedAlpha(rho_inf).spectral_radius(1e6) - rho_inf) < 1e-3
+    _, _, _, energies = first_mode_vibration(8, 20, 1.0)
+    assert abs(energies["total"][-1] / energies["total"][0] - 1) < 1e-6
+
+
+def test_large_amplitude_vibration_keeps_its_energy_and_mass():
+    """The cantilever started flat with a tip speed of 1.5 (it swings to a tip
+    deflection of 0.4 L): with rho_inf = 1 the total energy drifts, and the drift
+    falls with dt; the mass matrix integrates rho0 over the reference area."""
+    drifts = []
+    for dt in (0.4467, 0.2234):
+        scene = variant("cantilever_vibration.toml", {
+            "dynamics.dt": dt, "dynamics.t_end": 18.0, "dynamics.displacement": [0.0, 0.0, 0.0],
+            "dynamics.velocity": [0.0, 0.0, "1.5 * (x/L)**2 * (3 - x/L) / 2"]})
+        result = Simulation(scene, comm, **quiet).run()
+        assert result["status"] == "ok"
+        e = result["energies"]
+        drifts.append(max(abs(v - e["total"][0]) for v in e["total"]) / e["total"][0])
+        assert max(abs(w) for w in result["series"]["tip_w"]) > 0.35 * L
+    assert drifts[1] < 0.5 * drifts[0], drifts
+
+
+def test_dynamics_scene_errors(tmp_path):
+    with pytest.raises(SceneError, match=r"dynamics\.rho_inf"):
+        variant("cantilever_vibration.toml", {"dynamics.rho_inf": 1.5})
+    with pytest.raises(SceneError, match=r"dynamics\.rho0"):
+        variant("cantilever_vibration.toml", {"dynamics.rho0": 0.0})
+    with pytest.raises(SceneError, match=r"solver\.steps"):
+        variant("cantilever_vibration.toml", {"solver.steps": 4})
+    with pytest.raises(SceneError, match=r"modes\.rho0"):
+        variant("navier_plate.toml", {"modes": {"count": 2}})
