@@ -28,7 +28,7 @@ strain energy ``U``, the work of the internal forces, by Simpson's rule over
 each step (one residual at the step's midpoint; from the reference state to the
 initial state by Gauss-Legendre), and in the same way the external work of
 the loads; the work of the supports on prescribed motions; the damping
-dissipation ``int v.C v dt`` (trapezoidal).  Their balance
+dissipation, the work of the damping force ``C v_(n+1-af)`` over each step.  Their balance
 ``T + U - W_ext - W_supports + D`` stays at its initial value up to the
 integrator's own dissipation (none for ``rho_inf = 1`` but an ``O(dt^2)``
 drift on nonlinear problems).
@@ -104,6 +104,8 @@ class TimeStepper(Newton):
         self.M_full = mass.assemble()                  # every dof's mass: kinetic energy
         self.M = self.M_full.copy()                         # the balance's rows: none at prescribed dofs
         self._prescribed = compat.bc_dofs(problem.W, problem.bcs)
+        self._multipliers = np.concatenate([np.empty(0, np.int64)] + [compat.owned_global_dofs(problem.W, k + 1)
+                                                                     for k in range(len(problem.q))])
         compat.zero_rows(self.M, self._prescribed)
         self.C = self._damping(*damping)
         x = compat.petsc_vector(problem.state)
@@ -128,8 +130,7 @@ class TimeStepper(Newton):
             assemble_jacobian(p, compat.petsc_vector(p.state))
             K0 = p.A.copy()
             # neither prescribed dofs nor multipliers damp
-            q = [compat.owned_global_dofs(p.W, k + 1) for k in range(len(p.q))]
-            compat.zero_rows(K0, np.concatenate([self._prescribed, *q]).astype(np.int32), columns=True)
+            compat.zero_rows(K0, np.concatenate([self._prescribed, self._multipliers]).astype(np.int32), columns=True)
             C.axpy(c_K, K0, structure=SAME)
             K0.destroy()
         return C
@@ -213,8 +214,7 @@ class TimeStepper(Newton):
         rhs.scale(-1.0)
         if self.C is not None:
             rhs.axpy(-1.0, self.C * self.v_n)
-        massless = np.concatenate([self._prescribed] + [compat.owned_global_dofs(p.W, k + 1)
-                                                        for k in range(len(p.q))]).astype(np.int32)
+        massless = np.concatenate([self._prescribed, self._multipliers]).astype(np.int32)
         M = self.M.copy()
         compat.zero_rows(M, massless, diagonal=1.0, columns=True)
         rhs.setValues(massless, np.zeros(len(massless)))
@@ -256,7 +256,7 @@ class TimeStepper(Newton):
              "support_work": [0.0], "damping_dissipation": [0.0]}
         self.log(f"  initial state: kinetic {kinetic:.6g}, strain {strain:.6g} "
                  f"({time.perf_counter() - start:.1f} s)")
-        t, cuts, damping_power = 0.0, 0, self._damping_power(self.v_n)
+        t, cuts = 0.0, 0
         x_new, a_new, v_new, guess = (self.x_n.duplicate() for _ in range(4))
         while t < self.t_end * (1 - 1e-12):
             self.h = min(self.h, self.t_end - t)
@@ -281,16 +281,15 @@ class TimeStepper(Newton):
             f_mid, r_mid = self._forces(mid, t + 0.5 * h)
             f_new, r_new = self._forces(x_new, t + h)
             kinetic, support_new = self._energy_terms(v_new, a_new, f_new, r_new)
-            new_damping_power = self._damping_power(v_new)
             e["t"].append(t + h)
             e["kinetic"].append(kinetic)
             e["strain"].append(e["strain"][-1] + dx.dot(f_int + 4 * f_mid + f_new) / 6)
             e["external_work"].append(e["external_work"][-1] - dx.dot(r_loads + 4 * r_mid + r_new) / 6)
             e["support_work"].append(e["support_work"][-1] + 0.5 * dx.dot(support + support_new))
-            e["damping_dissipation"].append(e["damping_dissipation"][-1] + 0.5 * h * (damping_power + new_damping_power))
+            e["damping_dissipation"].append(e["damping_dissipation"][-1] + self._damping_work(dx, v_new))
             for vec in (dx, mid, f_mid, r_mid, f_int, r_loads, support):
                 vec.destroy()
-            f_int, r_loads, support, damping_power = f_new, r_new, support_new, new_damping_power
+            f_int, r_loads, support = f_new, r_new, support_new
             # the new state becomes the step's start
             x_new.copy(self.x_n), v_new.copy(self.v_n), a_new.copy(self.a_n)
             p.t.value = t + h
@@ -330,8 +329,20 @@ class TimeStepper(Newton):
                 trial.copy(guess)
             trial.destroy()
 
-    def _damping_power(self, v) -> float:
-        return v.dot(self.C * v) if self.C is not None else 0.0
+    def _damping_work(self, dx, v_new) -> float:
+        """The work ``dx . C v_(n+1-af)`` of the damping force over a step, as the
+        balance applies it (a trapezoid of ``v.C v`` would also count the
+        undamped step-to-step oscillation the trapezoidal rule can carry in its
+        stiff modes)."""
+        if self.C is None:
+            return 0.0
+        s = self.scheme
+        v = v_new.copy()
+        v.scale(1 - s.alpha_f)
+        v.axpy(s.alpha_f, self.v_n)
+        work = dx.dot(self.C * v)
+        v.destroy()
+        return work
 
     @staticmethod
     def total(e) -> list:

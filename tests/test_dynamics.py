@@ -103,7 +103,7 @@ def test_prestressed_strip_frequency_rises_with_the_tension(beta):
     assert abs(transverse[0] / expected - 1) < 1e-3, (transverse[0], expected)
 
 
-def first_mode_vibration(cells, periods_steps, rho_inf, periods=3, amplitude=1e-3):
+def first_mode_vibration(cells, periods_steps, rho_inf, periods=3, amplitude=1e-3, damping=(0.0, 0.0)):
     """The cantilever started from rest in its first mode (tip deflection
     ``amplitude``): tip deflections over ``periods`` with ``periods_steps`` steps
     per modal period; returns (times, tips, modal period, stepper history)."""
@@ -118,7 +118,8 @@ def first_mode_vibration(cells, periods_steps, rho_inf, periods=3, amplitude=1e-
     compat.assign_vector(p.state, phi)
     phi.scale(amplitude / value_at(p.displacement(), [L, 0.5, 0.0])[2])
     compat.assign_vector(p.state, phi)
-    stepper = dynamics.TimeStepper(p, mass, period / periods_steps, periods * period, rho_inf=rho_inf, **quiet)
+    stepper = dynamics.TimeStepper(p, mass, period / periods_steps, periods * period, rho_inf=rho_inf,
+                                   damping=damping, **quiet)
     tips = [amplitude]
     energies = stepper.run(on_step=lambda t: tips.append(value_at(p.displacement(), [L, 0.5, 0.0])[2]))
     stepper.close()
@@ -156,6 +157,22 @@ def test_numerical_dissipation_follows_the_spectral_radius():
     measured = energies["total"][-1] / energies["total"][0]
     assert abs(measured / expected - 1) < 0.02, (measured, expected)
     assert measured < 0.99       # it does dissipate
+
+
+@pytest.mark.parametrize("damping", [(0.02, 0.0), (0.0, 0.05)])
+def test_rayleigh_damping_decays_the_mode_as_its_damping_ratio(damping):
+    """C = c_M M + c_K K0: the first mode decays as exp(-2 zeta omega t) in energy,
+    zeta = c_M / (2 omega) + c_K omega / 2, with rho_inf = 1 (no numerical
+    dissipation) at 40 steps per period (measured 0.3437 against 0.3423 for c_M,
+    0.7185 against 0.7179 for c_K); the energy balance with the dissipation holds
+    to 1e-5 (measured 2e-8, 7e-7)."""
+    t, w, period, e = first_mode_vibration(8, 40, 1.0, damping=damping)
+    omega = 2 * math.pi / period
+    zeta = damping[0] / (2 * omega) + damping[1] * omega / 2
+    mechanical = (e["kinetic"][-1] + e["strain"][-1]) / e["total"][0]
+    assert abs(mechanical / math.exp(-2 * zeta * omega * t[-1]) - 1) < 1e-2, (mechanical, zeta)
+    assert mechanical < 0.9
+    assert abs(e["total"][-1] / e["total"][0] - 1) < 1e-5
 
 
 def test_trapezoidal_rule_has_no_dissipation():
