@@ -327,10 +327,11 @@ class TimeStepper(Newton):
             p.t.value = self.load_parameter(t + h)
             assemble_residual(p, self.x_n)
             p.b.copy(self.R_n)
-            t, cuts = t + h, 0
+            t, step_cuts, cuts = t + h, cuts, 0
             if its <= self.easy_iterations:
                 self.h = min(2 * self.h, self.dt)
-            self.history.append({"t": t, "newton_iterations": its, "linear_iterations": linear_its})
+            self.history.append({"t": t, "newton_iterations": its, "linear_iterations": linear_its,
+                                 "cuts": step_cuts})
             self.log(f"  t = {t:.6g}: {its} Newton iterations, kinetic {kinetic:.4g}, "
                      f"total {e['total'][-1]:.6g}")
             if on_step is not None:

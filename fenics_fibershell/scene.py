@@ -81,6 +81,18 @@ class _Table:
         self.out[key] = value
         return value
 
+    def constant(self, key, expr, check, default=None, required=False):
+        """A number, or a constant expression of the ``[parameters]`` (``"R_d + r_f"``),
+        resolved to a float when the scene is read; ``check`` tests the float."""
+        value = self.get(key, (int, float, str), default=default, required=required)
+        if isinstance(value, str):
+            expr.check(self.name(key), value, allow=())
+            value = expr.number(value)
+        if value is not None:
+            check(self.name(key), value)
+            self.out[key] = value
+        return value
+
     def numbers(self, key, count: int, what: str) -> list:
         """A required list of ``count`` finite numbers; ``what`` describes it in the error."""
         values = self.get(key, list, required=True)
@@ -387,27 +399,27 @@ def _tools(path, top, expr) -> list:
                 raise SceneError(path, tool.name(key), "must not be zero")
         if shape == "plane":
             direction("normal")
-            tool.get("hole_radius", float, default=0.0, check=nonneg)
-            outer = tool.get("outer_radius", float, default=None, check=positive)
+            tool.constant("hole_radius", expr, nonneg, default=0.0)
+            outer = tool.constant("outer_radius", expr, positive)
             if outer is not None and outer <= to["hole_radius"]:
                 raise SceneError(path, f"tools[{k}].outer_radius", f"must exceed hole_radius = {to['hole_radius']}")
         else:
-            tool.get("radius", float, required=True, check=positive)
+            tool.constant("radius", expr, positive, required=True)
             if shape != "sphere" or "axis" in raw_t:
                 direction("axis")
         if shape == "torus":
-            tool.get("minor_radius", float, required=True, check=positive)
+            tool.constant("minor_radius", expr, positive, required=True)
         tool.get("side", str, default="outside", choices=("outside", "inside"))
-        tool.get("offset", float, default=0.0, check=nonneg)
+        tool.constant("offset", expr, nonneg, default=0.0)
         penalty = tool.get("penalty", (int, float, str), default="auto", check=positive)
         if isinstance(penalty, str) and penalty != "auto":
             raise SceneError(path, f"tools[{k}].penalty", f"must be a number or \"auto\", got {penalty!r}")
         to["penalty"] = penalty if penalty == "auto" else float(penalty)
-        tool.get("smoothing", float, default=0.0, check=nonneg)
+        tool.constant("smoothing", expr, nonneg, default=0.0)
         force = tool.get("force", (int, float, str), default=None)
         if force is not None:
             expr.check(f"tools[{k}].force", force, allow=("t",))
-        tool.get("friction", float, default=0.0, check=nonneg)
+        tool.constant("friction", expr, nonneg, default=0.0)
         slip = tool.get("slip_regularisation", (int, float, str), default="auto", check=positive)
         if isinstance(slip, str) and slip != "auto":
             raise SceneError(path, f"tools[{k}].slip_regularisation", f"must be a number or \"auto\", got {slip!r}")

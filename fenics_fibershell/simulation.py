@@ -378,6 +378,7 @@ class Simulation:
             "series": self.series, "energies": energies, **result_modes, "steps": history,
             "tools": self.outputs.tool_report(self.tool_settings),
             "newton_iterations": [h["newton_iterations"] for h in history],
+            "step_cuts": sum(h.get("cuts", 0) for h in history),
             "linear_solver": s["linear_solver"],
             "linear_iterations": [h["linear_iterations"] for h in history],
             "timings_s": {"mesh": t.mesh, "jit": t.jit, "jit_cold": t.jit_cold, "jit_warm": t.jit_warm,

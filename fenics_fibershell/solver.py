@@ -377,11 +377,12 @@ class LoadStepper(Newton):
             if previous is None:
                 previous = saved.duplicate()
             saved.copy(previous)
-            t_previous, t, cuts = t, target, 0
+            t_previous, t, step_cuts, cuts = t, target, cuts, 0
             if its <= self.easy_iterations:     # grow a cut step back towards 1/steps
                 dt = min(2 * dt, 1.0 / self.steps)
             compat.petsc_vector(p.state).copy(saved)
-            self.history.append({"t": t, "newton_iterations": its, "linear_iterations": linear_its})
+            self.history.append({"t": t, "newton_iterations": its, "linear_iterations": linear_its,
+                                 "cuts": step_cuts})
             krylov = f"{linear_its} Krylov iterations, " if self.iterative else ""
             self.log(f"  t = {t:.6g}: converged in {its} Newton iterations "
                      f"({krylov}|F| = {self.snes.getFunctionNorm():.2e})")

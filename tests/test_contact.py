@@ -143,8 +143,13 @@ def test_no_tools_no_contact_form():
     ({"name": "a", "shape": "plane", "normal": [0, 0, 1], "radius": 1.0}, "tools[0].radius", "unknown key"),
     ({"name": "a", "shape": "plane", "normal": [0, 0, 1], "hole_radius": 2.0, "outer_radius": 1.0},
      "tools[0].outer_radius", "must exceed"),
+    ({"name": "a", "shape": "sphere", "radius": "R_punch"}, "tools[0].radius", "unknown name 'R_punch'"),
+    ({"name": "a", "shape": "sphere", "radius": "1 - 2"}, "tools[0].radius", "> 0"),
+    ({"name": "a", "shape": "sphere", "radius": "t"}, "tools[0].radius", "unknown name 't'"),
 ])
 def test_bad_tools_are_named(tool, key, message):
+    """Every bad tool key is named; numeric keys may be constant expressions of the
+    parameters (resolved when the scene is read), never of ``t``."""
     with pytest.raises(SceneError) as e:
         pressed_sheet(1.0, 1e3, tools=[tool])
     assert e.value.key == key and message in str(e.value) and "pressed.toml" in str(e.value)

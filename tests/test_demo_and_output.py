@@ -24,10 +24,13 @@ DEMOS = {
     "bias_extension/study.py": (["--meshes", "8"], "bias_extension.json",
                                 ["force_displacement.png", "zones_along_path.png", "shear_maps.png", "profiles.png"]),
     "bias_extension/constraint_study.py": (["--quick"], "constraint_study.json", ["inf_sup.png", "augmentation.png"]),
+    "draping/drape.py": (["--quick"], "draping.json",
+                         ["drape_3d.png", "shear_maps.png", "profiles.png", "punch_force.png", "fishnet.png", "summary.md",
+                          "0-90/fields/contact.pvd", "0-90/fields/motion.pvd"]),
     "dynamics/energy_drift.py": (["--periods", "0.25", "--steps", "40"], "energy_drift.json", ["energy_drift.png"]),
 }
 # what may differ between a serial and a parallel run
-RUN_DEPENDENT = {"timings_s", "jit_s", "wall_time_s", "peak_memory_mib", "ranks", "versions", "scene_file",
+RUN_DEPENDENT = {"timings_s", "jit_s", "wall_time_s", "wall_s", "cost", "peak_memory_mib", "ranks", "versions", "scene_file",
                  "linear_iterations"}
 # Newton iteration counts: a step whose residual ends at the stopping tolerance
 # may take one iteration more on one rank count than on the other (round-off)

@@ -7,30 +7,21 @@ The references are the classical linear ones: Euler-Bernoulli beams, Navier's
 plate, the taut string with bending stiffness, and generalized-alpha's own
 amplification matrix.
 """
-import importlib.util
 import math
 
 import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import compat, dynamics, modes, verify
+from fenics_fibershell import compat, dynamics, modes
 from fenics_fibershell.scene import SceneError
 from fenics_fibershell.simulation import Simulation
-from scenes import variant
+from scenes import demo_module, variant
 
 comm = MPI.COMM_WORLD
 quiet = {"log": lambda m: None}
 BEAM_ROOTS = (1.875104, 4.694091, 7.854757)       # cos(bL) cosh(bL) = -1: the clamped-free beam
 EI, L = 100.0, 10.0                                # cantilever_roll.toml: E b t^3 / 12 with b = 1
-
-
-def demo_module(name):
-    """A demo script under ``demos/`` imported as a module (its ``main`` not run)."""
-    spec = importlib.util.spec_from_file_location(name.replace("/", "_")[:-3], verify.BENCHMARKS.parent / name)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def beam_omega(n, stiffness, mass_per_length, length):

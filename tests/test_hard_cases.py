@@ -1,7 +1,6 @@
 """Hard cases stay numerically stable: stiff fibres, fibres that buckle in
 compression, a strip rolled into a full circle, a load step too large for
 Newton, a moment close to the limit load, and the bias-extension test."""
-import importlib.util
 
 import numpy as np
 import pytest
@@ -10,7 +9,7 @@ from mpi4py import MPI
 from fenics_fibershell import verify
 from fenics_fibershell.scene import load
 from fenics_fibershell.simulation import Simulation
-from scenes import variant
+from scenes import demo_module, variant
 
 comm = MPI.COMM_WORLD
 quiet = dict(log=lambda m: None)
@@ -101,19 +100,12 @@ def test_pure_bending_close_to_the_limit_moment(tmp_path):
     assert abs(result["outputs"]["lam_l"] / ref["lam_l"] - 1) < 3e-4
 
 
-def bias_study():
-    spec = importlib.util.spec_from_file_location("bias_study", verify.BENCHMARKS.parent / "bias_extension" / "study.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture(scope="module")
 def bias_runs():
     """Bias extension to gamma = 39.7 degrees (pin-jointed net), inextensible
     fibres (P1 multipliers, the scene's augmentation r = 1e4 eps_a): with in-plane
     bending on 8 x 16 cells, without it on 8 x 16 and 16 x 32."""
-    study = bias_study()
+    study = demo_module("bias_extension/study.py")
     return study, {(beta, cells): study.run_case(cells, beta)[0] for beta, cells in ((1e-4, 8), (0.0, 8), (0.0, 16))}
 
 

@@ -1,0 +1,54 @@
+"""The draping demo's physics on its quick variant (demos/draping/drape.py --quick:
+a quarter 0/90 blank on 4 x 4 crossed P2 cells, punch travel 0.3 R_p, 20 steps),
+serially and on 2 ranks.  The demo's full runs and their figures: docs/draping.md."""
+import numpy as np
+import pytest
+from scenes import demo_module
+
+
+@pytest.fixture(scope="module")
+def quick():
+    demo = demo_module("draping/drape.py")
+    return demo.run_case("0-90", demo.CASES["0-90"], demo.QUICK)
+
+
+def test_the_drape_runs_with_bounded_cuts_and_small_penetration(quick):
+    row, _ = quick
+    assert row["status"] == "ok", row["message"]
+    assert row["step_cuts"] <= 2 and max(row["newton_iterations"]) <= 30, (row["step_cuts"], row["newton_iterations"])
+    # issue 17's target: under 0.1% of the punch radius
+    assert 0.0 <= row["max_penetration_per_punch_radius"] < 1e-3
+    assert row["punch_force"][-1] > 0.0 and row["draw_in_edge"] > 0.0
+
+
+def test_tools_balance_the_punch(quick):
+    """Nearly quasi-static: the tools' vertical forces on the sheet cancel but for
+    its inertia and mass damping, rho0 (a + c_M v) A ~ 1e-4 x 10 x 0.3 x 1 = 3e-4
+    against a punch force 0.2 (measured: sum 5.9e-4, 3.0e-3 of the punch's)."""
+    row, _ = quick
+    vertical = [tool["force"][2] for tool in row["tools"].values()]
+    assert abs(sum(vertical)) < 1e-2 * abs(row["tools"]["punch"]["force"][2]), vertical
+
+
+def test_a_0_90_drape_is_symmetric_about_the_diagonal(quick):
+    """Warp and weft have the same properties and the crossed mesh is symmetric
+    about x = y, so the shear angle at (a, b) equals that at (b, a); the sampling
+    lattice maps onto itself under the reflection."""
+    _, f = quick
+    xi, gamma = f["xi"], f["gamma"]
+    mirrored = xi[:, ::-1]
+    order = np.lexsort(np.round(xi, 9).T)
+    mirror_order = np.lexsort(np.round(mirrored, 9).T)
+    assert np.allclose(xi[order], mirrored[mirror_order], atol=1e-9)
+    assert np.max(np.abs(gamma[order] - gamma[mirror_order])) < 1e-6      # degrees; measured 4e-13
+
+
+def test_on_the_punch_the_fabric_shears_like_the_pin_jointed_net(quick):
+    """Nearly inextensible fibres, shear stiffness 1e-4 of theirs, frictionless punch:
+    the kinematic net is the limit.  On 4 x 4 cells (26 samples on the punch) the
+    mean difference is -0.23 degrees and the largest 1.24 (shear up to 5.7 degrees);
+    8 x 8 cells at the full travel: docs/draping.md."""
+    row, _ = quick
+    f = row["fishnet"]
+    assert f["samples_on_punch"] >= 10
+    assert abs(f["mean_difference_deg"]) < 0.5 and f["max_abs_difference_deg"] < 2.0, f
