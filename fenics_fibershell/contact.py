@@ -163,16 +163,17 @@ class Tool:
     direction: np.ndarray
     offset: float
     slip: object = None             # Delta g_T (length), with friction
-    friction: float = 0.0           # mu
-    regularisation: float = 0.0     # delta (length)
+    friction: object = 0.0          # mu (a Constant, with friction)
+    regularisation: object = 0.0    # delta (length; a Constant, with friction)
     drive: "ForceDrive | None" = None   # a tool moved by a prescribed force
 
     @classmethod
-    def from_scene(cls, spec: dict, x, position, penalty, smoothing, history=None, regularisation=0.0):
+    def from_scene(cls, spec: dict, x, position, penalty, smoothing, history=None, friction=0.0, regularisation=0.0):
         """The tool of scene table ``spec`` acting on ``x`` (the current position), with
         reference point ``position`` (a UFL 3-vector of ``t``), ``penalty`` and ``smoothing``;
-        with ``friction > 0``, ``history = (x_n, position_n)`` at the last converged step
-        and the slip ``regularisation`` delta (length)."""
+        with ``spec["friction"] > 0``, ``history = (x_n, position_n)`` at the last converged
+        step, the coefficient ``friction`` and the slip ``regularisation`` delta (length),
+        Constants (or floats), so that neither the mesh nor ``mu`` recompiles the form."""
         phi, normal, where = signed_distance(spec, x, position)
         direction = cls.direction_of(spec)
         slip = None
@@ -181,7 +182,7 @@ class Tool:
             relative = (x - x_n) - (position - position_n)
             slip = relative - dot(relative, normal) * normal
         return cls(spec["name"], spec["offset"] - phi, normal, where, penalty, smoothing, direction, spec["offset"],
-                   slip, spec["friction"], regularisation)
+                   slip, friction, regularisation)
 
     @staticmethod
     def direction_of(spec: dict) -> np.ndarray:

@@ -252,14 +252,15 @@ class Simulation:
                 force = spec["force"]
                 drive = ForceDrive(lambda t, force=force: self.expr.number(force, t), compat.constant(self.mesh, 0.0))
                 position = position + drive.shift * ufl.as_vector(Tool.direction_of(spec))
-            history, regularisation = None, 0.0
+            history, regularisation, friction = None, 0.0, 0.0
             if spec["friction"] > 0.0:
                 x_n, t_n = p.slip_history()
                 history = (x_n, ufl.as_vector([self.expr.ufl(v, p.xi, t_n, self.parameters) for v in spec["position"]]))
                 regularisation = (SLIP_REGULARISATION * h if spec["slip_regularisation"] == "auto"
                                   else spec["slip_regularisation"])
-            tool = Tool.from_scene(spec, self.kin.current.x, position, compat.constant(self.mesh, penalty),
-                                   smoothing, history, regularisation)
+                friction = compat.constant(self.mesh, spec["friction"])
+            tool = Tool.from_scene(spec, self.kin.current.x, position, compat.constant(self.mesh, penalty), smoothing,
+                                   history, friction, compat.constant(self.mesh, regularisation))
             tool.drive = drive
             p.add_tool(tool)
             settings[spec["name"]] = {"penalty": penalty, "smoothing": smoothing, "cell_size": h,

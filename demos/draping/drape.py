@@ -37,7 +37,7 @@ import numpy as np
 from mpi4py import MPI
 
 from fenics_fibershell import fishnet, postprocess
-from fenics_fibershell.scene import load
+from fenics_fibershell.scene import from_dict, read
 from fenics_fibershell.simulation import Simulation
 
 comm = MPI.COMM_WORLD
@@ -53,10 +53,11 @@ QUICK = {"geometry.cells": [4, 4], "parameters.travel": 0.3, "dynamics.dt": 0.05
 def scene_for(case, overrides=None):
     """The demo scene for ``case`` ({"warp": degrees, "beta_g": ..., "holder": bool}),
     with other scene keys ``overrides`` (``{"geometry.cells": [12, 12]}``)."""
-    scene = load(SCENE, {"parameters.warp": case["warp"], "parameters.beta_g": case["beta_g"], **(overrides or {})})
+    raw = read(SCENE)
     if not case.get("holder", True):
-        scene["tools"] = [t for t in scene["tools"] if t["name"] != "holder"]
-    return scene
+        raw["tools"] = [t for t in raw["tools"] if t["name"] != "holder"]
+    return from_dict(raw, SCENE, {"parameters.warp": case["warp"], "parameters.beta_g": case["beta_g"],
+                                  **(overrides or {})})
 
 
 # ## Sampling the draped sheet
@@ -214,7 +215,7 @@ def main():
                 f"{row['draw_in_edge']:.4f}, corner {row['draw_in_corner']:.4f}; punch force "
                 f"{row['punch_force'][-1]:.4f}; flange amplitude {row['flange_amplitude']:.2e}; penetration "
                 f"{row['max_penetration_per_punch_radius']:.1e} R_p; against the net on the punch: mean "
-                f"{f['mean_difference_deg']:+.2f}, largest {f['max_abs_difference_deg']:.2f} deg "
+                f"{number(f['mean_difference_deg'], '+.2f')}, largest {number(f['max_abs_difference_deg'], '.2f')} deg "
                 f"({f['samples_on_punch']} samples); contact adds {row['cost']['contact_share']:.0%} to a Newton "
                 f"iteration ({row['cost']['iteration_s'] * 1e3:.0f} ms)")
         postprocess.write_json(out / "draping.json", {"scene": str(SCENE.relative_to(HERE.parent.parent)),
@@ -225,6 +226,11 @@ def main():
     log(f"wrote {args.out}")
 
 
+def number(value, spec) -> str:
+    """``value`` formatted by ``spec``, or "n/a" (a case with nothing on the punch)."""
+    return "n/a" if value is None else format(value, spec)
+
+
 def summary_table(rows) -> str:
     """The cases as a markdown table (docs/draping.md)."""
     lines = ["| case | steps (cuts) | Newton its per step | wall [s] | largest shear [deg] | FE - net on the punch: "
@@ -233,7 +239,8 @@ def summary_table(rows) -> str:
     for r in rows:
         its, f, c = r["newton_iterations"], r["fishnet"], r.get("cost", {})
         lines.append(
-            f"| {r['case']} | {r['steps']} ({r['step_cuts']}) | {min(its)}–{max(its)} | {r['wall_s']:.0f} | "
+            f"| {r['case']} | {r['steps']} ({r['step_cuts']}) | {min(its, default=0)}–{max(its, default=0)} | "
+            f"{r['wall_s']:.0f} | "
             f"{r['shear_max_deg']:.1f} | {f['mean_difference_deg']:+.2f} / {f['max_abs_difference_deg']:.2f} | "
             f"{r['draw_in_edge']:.3f} / {r['draw_in_corner']:.3f} | {r['punch_force'][-1]:.3f} | "
             f"{r['flange_amplitude']:.1e} | {r['max_penetration_per_punch_radius']:.1e} | "
