@@ -32,9 +32,12 @@ from mpi4py import MPI
 from . import compat, postprocess, solver, verify
 from .scene import load
 
-# scene -> n for the n x n meshes: about 1e4 and 5e4 dofs (Koiter P3, full model P2)
-SCENES = {"scordelis_lo.toml": (19, 43), "full_model.toml": (29, 64)}
-QUICK = {"scordelis_lo.toml": (4,), "full_model.toml": (4,)}
+# scene (relative to demos/benchmarks) -> its meshes' cells: about 1e4 and 5e4 dofs
+# (Koiter P3, full model P2), and the bias-extension study's finest mesh (P2 with P1
+# multipliers, 32837 dofs: a mixed space, AIJ)
+SCENES = {"scordelis_lo.toml": ((19, 19), (43, 43)), "full_model.toml": ((29, 29), (64, 64)),
+          "../bias_extension/bias_extension.toml": ((24, 48),)}
+QUICK = {"scordelis_lo.toml": ((4, 4),), "full_model.toml": ((4, 4),)}
 INTEGRALS = {"cell": ("cells", basix.CellType.triangle), "interior_facet": ("interior facets", basix.CellType.interval),
              "exterior_facet": ("boundary edges", basix.CellType.interval)}
 
@@ -153,13 +156,13 @@ def summary_markdown(doc) -> str:
 
 
 def study(out: Path, quick=False, log=print, scenes=None) -> dict:
-    """Profile every scene of ``scenes`` (``{scene file: (n, ...)}`` for n x n meshes;
-    default :data:`SCENES`, or :data:`QUICK` with ``quick``); write ``cost.json``
-    and ``summary.md`` to ``out`` (replaced whole)."""
+    """Profile every scene of ``scenes`` (``{scene file: (cells, ...)}``, each ``cells``
+    a mesh's ``geometry.cells``; default :data:`SCENES`, or :data:`QUICK` with
+    ``quick``); write ``cost.json`` and ``summary.md`` to ``out`` (replaced whole)."""
     from .bench import machine
     started = time.perf_counter()
     scenes = scenes or (QUICK if quick else SCENES)
-    rows = [profile(scene, (n, n), log) for scene, sizes in scenes.items() for n in sizes]
+    rows = [profile(scene, cells, log) for scene, meshes in scenes.items() for cells in meshes]
     doc = {"date": datetime.date.today().isoformat(), "machine": machine(),
            "command": "fibershell bench cost" + (" --quick" if quick else ""), "rows": rows,
            "wall_s": time.perf_counter() - started}

@@ -37,6 +37,11 @@ SNES_OPTIONS = {
 # the weakly controlled modes of fine meshes unless s is large.
 PROXIMAL_FACTORS = (30.0, 1e3)
 
+# MIP's tangent-predictor attempt of a load step gives way to the next predictor
+# after this many iterations (LoadStepper._solve_from); a converging MIP step takes
+# at most 9 in every measured case (docs/cost.md).
+MIP_ATTEMPT_ITERATIONS = 10
+
 # Force-driven tools: the relative misfit of their force that ends the secant
 # iteration on their positions, and the most secant steps per load step.
 TOOL_RTOL, TOOL_ITERATIONS = 1e-9, 30
@@ -173,7 +178,8 @@ class Newton:
         self.snes = PETSc.SNES().create(problem.mesh.comm)
         prefix = f"fibershell_{id(self)}_"
         self.snes.setOptionsPrefix(prefix)
-        self._options = set_options(prefix, {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})})
+        self.option_values = {**SNES_OPTIONS, **LINEAR_SOLVERS[linear_solver], **(options or {})}
+        self._options = set_options(prefix, self.option_values)
         self.snes.setFromOptions()
         self.iterative = self.snes.getKSP().getType() != PETSc.KSP.Type.PREONLY
         self.snes.setFunction(lambda snes, x, b: residual(x), problem.b)
@@ -304,12 +310,13 @@ class LoadStepper(Newton):
     ``1/steps / 2^max_cuts``, and the increment doubles
     again (up to ``1/steps``) after a step that took at most ``easy_iterations``.
     Each step starts from the tangent predictor (the linearised response to
-    the load and boundary-value increment, solved at the last converged state)
-    or from the secant extrapolation of the last two states, whichever has the
-    smaller residual.  Setting only the new boundary values and starting from
-    the last state would strain the first cell layer by the whole increment; on
-    fine meshes that start can fold the sheet over (a spurious but stable
-    equilibrium, since ``J`` is orientation-blind).  ``linear=True`` solves the
+    the load and boundary-value increment, solved at the last converged state),
+    the last state or the secant extrapolation of the last two states, whichever
+    has the smaller residual; with MIP from the tangent first
+    (:meth:`_order_predictors`).  Setting only the new boundary values and
+    starting from the last state would strain the first cell layer by the whole
+    increment; on fine meshes that start can fold the sheet over (a spurious but
+    stable equilibrium, since ``J`` is orientation-blind).  ``linear=True`` solves the
     geometrically linear problem: the tangent predictor from the reference
     state to ``t = 1`` is the answer (one linear solve, no Newton).
     ``options`` and ``linear_solver`` as for :class:`Newton`.
@@ -355,6 +362,65 @@ class LoadStepper(Newton):
         guess.axpy(1.0, saved)
         compat.ghost_update(guess)
 
+    def _order_predictors(self, target, candidates: dict) -> list:
+        """The predictors of a step to ``target``, ``[(name, start vector)]`` in the
+        order they are tried.
+
+        ``candidates`` are the tangent, the last state and the secant, by name.
+        Standard Newton tries the one with the smallest residual.  MIP
+        (``solver.newton = "mip"``) tries the tangent first, since its strains
+        linearised along the tangent are those of a consistent linear step (on the
+        roll-up 4-5 iterations per step against 7-9 from the best-residual start,
+        docs/cost.md), and the better of the other two should the tangent's attempt
+        give up (:meth:`_give_up_early`).  Candidates not returned are destroyed."""
+        rest = dict(candidates)
+        first = [("tangent", rest.pop("tangent"))] if self.problem.strain_points is not None else []
+        best = min(rest, key=lambda name: self._residual_norm(target, rest[name]))
+        for name, c in rest.items():
+            if name != best:
+                c.destroy()
+        return first + [(best, rest[best])]
+
+    def _give_up_early(self, on: bool) -> None:
+        """Make SNES stop after :data:`MIP_ATTEMPT_ITERATIONS` or as soon as ``|F|``
+        exceeds its start (``on``), or restore this solver's options.  A MIP step from
+        the tangent predictor that converges cuts ``|F|`` tenfold in its first
+        iteration; the one that diverged on the roll-up rose above its start in the
+        third (docs/cost.md)."""
+        limits = ({"snes_max_it": min(MIP_ATTEMPT_ITERATIONS, self.snes.getTolerances()[3]),
+                   "snes_divergence_tolerance": 1.0} if on else
+                  {key: self.option_values[key] for key in ("snes_max_it", "snes_divergence_tolerance")})
+        set_options(self.snes.getOptionsPrefix(), limits)
+        self.snes.setFromOptions()
+
+    def _solve_from(self, t, target, saved, predictors) -> tuple[bool, int, int, str]:
+        """Newton to ``target`` from each of ``predictors`` (:meth:`_order_predictors`)
+        in turn until one converges: (converged, Newton iterations of all attempts,
+        Krylov iterations, the predictor that converged).  Every attempt but the last
+        may give up early (:meth:`_give_up_early`)."""
+        p = self.problem
+        its = linear_its = 0
+        for n, (name, start) in enumerate(predictors):
+            if n:
+                compat.assign_vector(p.state, saved)   # the failed attempt's iterates are in it
+                p.t.value = t
+            last = n == len(predictors) - 1
+            if not last:
+                self._give_up_early(True)
+            self.strain_base = saved          # MIP: the first iteration's strains, along the predictor
+            try:
+                ok, more, more_linear = self._solve_at(target, start)
+            finally:
+                if not last:
+                    self._give_up_early(False)
+            its, linear_its = its + more, linear_its + more_linear
+            if ok:
+                return ok, its, linear_its, name
+            if not last:
+                self.log(f"  step to t = {target:.6g}: no convergence in {more} iterations from the "
+                         f"{name} predictor; trying the {predictors[n + 1][0]} one")
+        return False, its, linear_its, name
+
     def run(self, on_step=None):
         """Walk the load path; ``on_step(t)`` is called after every converged step.
 
@@ -378,16 +444,16 @@ class LoadStepper(Newton):
                 if on_step is not None:
                     on_step(1.0)
                 break
+            predictors = [("tangent", guess)]
             if previous is not None:
                 secant = saved.copy()
                 secant.axpy((target - t) / (t - t_previous), saved - previous)
-                candidates = [guess.copy(), saved.copy(), secant]
-                norms = [self._residual_norm(target, c) for c in candidates]
-                candidates[int(np.argmin(norms))].copy(guess)
-                for c in candidates:
-                    c.destroy()
-            self.strain_base = saved          # MIP: the first iteration's strains, along the predictor
-            ok, its, linear_its = self._solve_at(target, guess)
+                predictors = self._order_predictors(
+                    target, {"tangent": guess.copy(), "last state": saved.copy(), "secant": secant})
+            ok, its, linear_its, predictor = self._solve_from(t, target, saved, predictors)
+            if previous is not None:
+                for _, start in predictors:
+                    start.destroy()
             if not ok:
                 compat.assign_vector(p.state, saved)   # the SNES callbacks wrote their iterates into it
                 p.t.value = t
@@ -410,7 +476,7 @@ class LoadStepper(Newton):
                 dt = min(2 * dt, 1.0 / self.steps)
             compat.petsc_vector(p.state).copy(saved)
             self.history.append({"t": t, "newton_iterations": its, "linear_iterations": linear_its,
-                                 "cuts": step_cuts})
+                                 "cuts": step_cuts, "predictor": predictor})
             krylov = f"{linear_its} Krylov iterations, " if self.iterative else ""
             self.log(f"  t = {t:.6g}: converged in {its} Newton iterations "
                      f"({krylov}|F| = {self.snes.getFunctionNorm():.2e})")

@@ -52,7 +52,7 @@ def test_the_study_writes_its_json_and_tables(tmp_path):
     the solver's Jacobian to round-off, every time is positive and the table has a
     row per effect and integral type."""
     out = tmp_path / "cost"
-    doc = cost.study(out, log=lambda m: None, scenes={"picture_frame.toml": (4,)})
+    doc = cost.study(out, log=lambda m: None, scenes={"picture_frame.toml": ((4, 4),)})
     stored = json.loads((out / "cost.json").read_text())
     row, = stored["rows"]
     assert row == json.loads(json.dumps(doc["rows"][0]))
