@@ -7,6 +7,7 @@ NumPy arrays and PETSc objects (vectors, matrices, solvers).
 from __future__ import annotations
 
 import logging
+import weakref
 from pathlib import Path
 
 import basix
@@ -21,6 +22,7 @@ import dolfinx.jit
 import dolfinx.fem.petsc
 import dolfinx.geometry
 import dolfinx.io
+import dolfinx.la
 import dolfinx.mesh
 
 DOLFINX_VERSION = dolfinx.__version__
@@ -444,9 +446,51 @@ def create_matrix(form):
     """The PETSc matrix of a compiled bilinear form: block AIJ (``baij``) on spaces
     with a block size (the shell's 3-vectors), which inserts each node's 3 x 3 block
     at once (``docs/cost.md``: 40% off the full model's Jacobian assembly); plain
-    AIJ on mixed spaces (block size 1)."""
+    AIJ on mixed spaces (block size 1), which :func:`assemble_matrix_into` fills
+    through a :class:`CSRStaging` of its own when serial."""
     block = form.function_spaces[0].dofmap.index_map_bs
-    return dolfinx.fem.petsc.create_matrix(form, "baij" if block > 1 else None)
+    A = dolfinx.fem.petsc.create_matrix(form, "baij" if block > 1 else None)
+    if block == 1 and A.comm.size == 1:
+        handle = A.handle
+        _STAGING[handle] = (weakref.ref(A, lambda _: _STAGING.pop(handle, None)), CSRStaging(form))
+    return A
+
+
+class CSRStaging:
+    """DOLFINx's own CSR matrix on a compiled bilinear form's sparsity, in which
+    element matrices are summed before one copy of the owned rows into the PETSc
+    matrix.  On a mixed space (no block structure) it adds them faster than PETSc's
+    AIJ: the bias extension's Jacobian at 24 x 48 cells 1.05 s against 1.48 s, the
+    copy included (docs/cost.md).  It holds a second copy of the matrix values.
+
+    Serial only: on 2 ranks DOLFINx 0.5.2's ``MatrixCSR.finalize`` loses part of
+    the ghost rows' sums (measured on the bias extension, 8 x 16: one row per rank
+    wrong in the columns the other rank owns, 1e-3 of the matrix norm), so there
+    the matrix takes PETSc's own insertion."""
+
+    def __init__(self, form):
+        pattern = dolfinx.fem.create_sparsity_pattern(form)
+        pattern.assemble()
+        self.matrix = dolfinx.la.matrix_csr(pattern)
+        owned = pattern.index_map(0).size_local
+        self.indptr = self.matrix.indptr[:owned + 1].astype(PETSc.IntType)
+        self.entries = int(self.indptr[-1])
+        # the pattern's column map also holds the ghosts that other ranks' rows brought
+        local_columns = self.matrix.indices[:self.entries]
+        self.columns = pattern.column_index_map().local_to_global(local_columns).astype(PETSc.IntType)
+
+    def assemble_into(self, A, forms, bcs, diagonal) -> None:
+        self.matrix.set(0.0)
+        for k, form in enumerate(forms):
+            dolfinx.fem.assemble_matrix(self.matrix, form, bcs, diagonal=diagonal if k == len(forms) - 1 else 0.0)
+        self.matrix.finalize()              # ghost rows summed into their owners
+        A.zeroEntries()
+        A.setValuesCSR(self.indptr, self.columns, self.matrix.data[:self.entries])
+        A.assemble()
+
+
+# PETSc matrix handle -> (weak reference to the matrix, its CSRStaging)
+_STAGING: dict = {}
 
 
 def create_vector(form):
@@ -486,7 +530,11 @@ def set_bc_residual(b, bcs, x):
 
 def assemble_matrix_into(A, forms, bcs, diagonal=1.0):
     """``A = sum of forms`` with constrained rows and columns replaced by ``diagonal``
-    times the identity."""
+    times the identity (through ``A``'s :class:`CSRStaging` if it has one)."""
+    staged = _STAGING.get(A.handle)
+    if staged is not None and staged[0]() is A:
+        staged[1].assemble_into(A, forms, bcs, diagonal)
+        return
     A.zeroEntries()
     # Each call adds its form, then *inserts* the constrained diagonal: flush after
     # each, since PETSc must not mix inserted and added values; the last sets it.

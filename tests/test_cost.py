@@ -47,6 +47,31 @@ def test_the_parts_by_integral_type_add_up_and_the_stand_in_inserts_the_same_ent
     assert total.norm() < 1e-13 * whole.norm()
 
 
+def test_a_mixed_space_tangent_staged_in_csr_equals_petscs_insertion():
+    """A mixed space's matrix (``compat.create_matrix``: AIJ, serially filled through
+    DOLFINx's CSR matrix and one copy) equals the same forms inserted by PETSc into a
+    plain duplicate, cell, interior-facet and boundary integrals and constrained rows
+    included: the staging is exact, not close."""
+    mesh = geometry.rectangle(MPI.COMM_SELF, [0, 0], [1, 2], [4, 6])
+    W = compat.shell_space(mesh, 2, [("Lagrange", 1)])
+    (u, q), (v, p) = ufl.split(ufl.TrialFunction(W)), ufl.split(ufl.TestFunction(W))
+    x, n = ufl.SpatialCoordinate(mesh), ufl.FacetNormal(mesh)
+    forms = [compat.compile_form(f) for f in (
+        (ufl.inner(ufl.grad(u), ufl.grad(v)) * (1 + x[0]) + q * (v[0].dx(0) + v[1].dx(1)) + p * (u[0].dx(0) + u[1].dx(1))) * ufl.dx,
+        ufl.inner(ufl.jump(ufl.grad(u), n), ufl.jump(ufl.grad(v), n)) * x[1] * ufl.dS,
+        ufl.inner(u, v) * ufl.ds)]
+    dofs, collapsed = compat.all_component_dofs(W, 1)
+    bcs = [compat.dirichlet_bc(W, 1, dofs, compat.function(collapsed))]
+    staged = compat.create_matrix(forms[1])
+    plain = staged.duplicate()
+    for A in (staged, plain):
+        compat.assemble_matrix_into(A, forms, bcs, diagonal=2.0)
+    assert compat._STAGING[staged.handle][0]() is staged and plain.handle not in compat._STAGING
+    assert staged.norm() > 0
+    plain.axpy(-1.0, staged)
+    assert plain.norm() == 0.0
+
+
 def test_the_study_writes_its_json_and_tables(tmp_path):
     """The picture frame (cells only, cheap to compile): the effects' parts cover
     the solver's Jacobian to round-off, every time is positive and the table has a
