@@ -460,8 +460,8 @@ class CSRStaging:
     """DOLFINx's own CSR matrix on a compiled bilinear form's sparsity, in which
     element matrices are summed before one copy of the owned rows into the PETSc
     matrix.  On a mixed space (no block structure) it adds them faster than PETSc's
-    AIJ: the bias extension's Jacobian at 24 x 48 cells 1.05 s against 1.48 s, the
-    copy included (docs/cost.md).  It holds a second copy of the matrix values.
+    AIJ: the bias extension's Jacobian at 24 x 48 cells 1.04 s against 1.39 s, the
+    copy included (docs/cost.md, change 2).  It holds a second copy of the matrix values.
 
     Serial only: on 2 ranks DOLFINx 0.5.2's ``MatrixCSR.finalize`` loses part of
     the ghost rows' sums (measured on the bias extension, 8 x 16: one row per rank

@@ -16,7 +16,14 @@ def test_every_link_has_length_d_and_every_node_is_on_the_sphere(net):
     for axis in (0, 1):
         links = np.linalg.norm(np.diff(net.x, axis=axis), axis=2)
         assert np.nanmax(np.abs(links / net.d - 1)) < 1e-8
-    assert np.nanmax(np.abs(np.linalg.norm(net.x, axis=2) - 1)) < 1e-12
+    off_sphere = np.abs(np.linalg.norm(net.x, axis=2) - 1)
+    # to round-off on the hemisphere and well past it (measured 4.4e-16 up to 120
+    # degrees from the pole) ...
+    assert np.nanmax(np.where(net.polar_angle() <= 120.0, off_sphere, np.nan)) < 1e-14
+    # ... and where the net's corners fold on towards the far pole the closing
+    # formula's square root cancels digits (measured 1.3e-12 at 134 degrees on an
+    # AMD EPYC, below 1e-12 on an Intel Xeon); a wrong formula is off by O(d^2)
+    assert np.nanmax(off_sphere) < 1e-10
     assert np.isfinite(net.x).all()         # the hemisphere closes: the net covers it whole
 
 
