@@ -36,7 +36,9 @@ and the loads keep theirs.
 from __future__ import annotations
 
 import ufl
-from ufl.algorithms import extract_coefficients, strip_variables
+from ufl.algorithms import extract_coefficients
+from ufl.algorithms.map_integrands import map_integrand_dags
+from ufl.corealg.multifunction import MultiFunction
 
 from . import compat
 
@@ -106,7 +108,7 @@ class StrainPoints:
         geometric = ufl.derivative(ufl.derivative(sum(ufl.inner(s, m) for s, m in zip(stresses, measures)),
                                                   p.state, p.test), p.state, p.trial)
         area = p.kin.reference.area_ratio
-        return strip_variables(ufl.algorithms.expand_derivatives((material + geometric) * area * dx))
+        return map_integrand_dags(_StripVariables(), ufl.algorithms.expand_derivatives((material + geometric) * area * dx))
 
     def _stars(self, degree, used) -> list:
         """``e*`` of the measures ``used`` at the points of ``degree``, as 2x2 tensors:
@@ -158,3 +160,13 @@ class StrainPoints:
         for points in self._points.values():
             for function, expression in points.values():
                 compat.evaluate_at_points(function, expression)
+
+
+class _StripVariables(MultiFunction):
+    """``ufl.algorithms.strip_variables`` on the expression DAG, each node once: UFL's
+    own walks it as a tree, which took 63 s per effect on the bias extension's
+    in-plane bending (111 million visits, measured under cProfile)."""
+    expr = MultiFunction.reuse_if_untouched
+
+    def variable(self, o, expression, label):
+        return expression

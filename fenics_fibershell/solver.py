@@ -372,9 +372,15 @@ class LoadStepper(Newton):
         linearised along the tangent are those of a consistent linear step (on the
         roll-up 4-5 iterations per step against 7-9 from the best-residual start,
         docs/cost.md), and the better of the other two should the tangent's attempt
-        give up (:meth:`_give_up_early`).  Candidates not returned are destroyed."""
+        give up (:meth:`_give_up_early`).  Not with proximal multipliers: the second
+        of their two solves raises ``|F|`` in its first iteration by design (the
+        anchor moves), which the give-up test would take for divergence (the bias
+        extension, 8 x 16: 176 iterations instead of 101), and there MIP keeps the
+        standard choice.  Candidates not returned are destroyed."""
         rest = dict(candidates)
-        first = [("tangent", rest.pop("tangent"))] if self.problem.strain_points is not None else []
+        p = self.problem
+        tangent_first = p.strain_points is not None and p.anchor is None
+        first = [("tangent", rest.pop("tangent"))] if tangent_first else []
         best = min(rest, key=lambda name: self._residual_norm(target, rest[name]))
         for name, c in rest.items():
             if name != best:

@@ -70,3 +70,16 @@ def test_mip_keeps_a_term_that_is_no_function_of_the_strains():
     kept = [e.name for e in p.effects if p.strain_points.uses(e) is None]
     assert kept and all(name.startswith("inextensible") for name in kept)
     assert len(kept) < len(p.effects)
+
+
+def test_mip_keeps_the_standard_predictor_with_proximal_multipliers():
+    """With proximal multipliers a step is two solves, the second of which raises
+    ``|F|`` in its first iteration by design: a tangent-first attempt would give up
+    every step (bias extension 8 x 16: 176 iterations instead of 101, measured).
+    MIP there takes the standard predictor and the standard iterations."""
+    scene = verify.BENCHMARKS.parent / "bias_extension" / "bias_extension.toml"
+    runs = {newton: Simulation(load(scene, {"solver.newton": newton, "geometry.cells": [4, 8], "solver.steps": 4}),
+                               log=lambda m: None).run() for newton in ("standard", "mip")}
+    assert runs["mip"]["status"] == runs["standard"]["status"] == "ok"
+    assert runs["mip"]["newton_iterations"] == runs["standard"]["newton_iterations"]
+    assert abs(runs["mip"]["outputs"]["force"] / runs["standard"]["outputs"]["force"] - 1) < 1e-9
