@@ -396,11 +396,12 @@ def jit_cache_dir() -> Path:
 
 
 def compile_into_cache(expanded, jit_params=None) -> bool:
-    """FFCx + gcc for one expanded form on this rank alone; True if it compiled
-    (False: found in the cache)."""
+    """FFCx + gcc for one expanded form in this process alone; True if it compiled
+    (False: found in the cache).  It makes no MPI call (DOLFINx's ``ffcx_jit``
+    without its MPI wrapper), so forked workers may call it (:mod:`jit`)."""
     params = {**JIT_PARAMS, **(jit_params or {})}
-    _, _, code = dolfinx.jit.ffcx_jit(MPI.COMM_SELF, expanded, form_compiler_params={"scalar_type": "double"},
-                                      jit_params=params)
+    _, _, code = dolfinx.jit.ffcx_jit.__wrapped__(expanded, form_compiler_params={"scalar_type": "double"},
+                                                  jit_params=params)
     return code[0] is not None
 
 

@@ -1,5 +1,6 @@
 """Filling the JIT cache (``jit.fill_cache``): what it reports, and what keeps a
 form's signature, and so its cache entry, the same from run to run."""
+import pytest
 import ufl
 from mpi4py import MPI
 
@@ -32,3 +33,20 @@ def test_a_repeated_form_is_compiled_once_and_charged_to_the_first(tmp_path):
     (seconds, compiled), repeat = jit.fill_cache(forms, comm, {"cache_dir": cache})
     assert compiled and seconds > 0 and repeat == (0.0, False)
     assert [c for _, c in jit.fill_cache(forms, comm, {"cache_dir": cache})] == [False, False]
+
+
+def test_a_serial_run_compiles_in_forked_workers_into_the_shared_cache(tmp_path):
+    """One rank shares the compile out over forked workers: every distinct form
+    is compiled once, reported as compiled, and found by the next fill and by
+    the load; the assembled values are those of the forms."""
+    if comm.size > 1:
+        return                       # ranks share the compile out themselves
+    cache = str(tmp_path)
+    mesh = geometry.rectangle(comm, [0, 0], [1, 1], [2, 2])
+    x = ufl.SpatialCoordinate(mesh)
+    forms = [compat.expand(x[0] ** k * ufl.dx(domain=mesh)) for k in (1, 2, 3)]
+    filled = jit.fill_cache(forms, comm, {"cache_dir": cache}, workers=2)
+    assert all(compiled and seconds > 0 for seconds, compiled in filled)
+    assert [c for _, c in jit.fill_cache(forms, comm, {"cache_dir": cache}, workers=2)] == [False] * 3
+    values = [compat.assemble_scalar(compat.compile_expanded(f, {"cache_dir": cache})) for f in forms]
+    assert values == pytest.approx([1 / 2, 1 / 3, 1 / 4], rel=1e-14)
