@@ -60,6 +60,11 @@ class Effect:
     # digits) and 20% less compile time (docs/accuracy.md, "Interior-penalty variants").
     interior_penalty: str = "lagged"
     quadrature_degree: int | None = None   # of the cell integral; None: the discretisation's
+    # Integrated at 2(p - 1) instead of 2p unless the scene sets a degree: enough to
+    # integrate its linearised energy on flat affine cells exactly (products of
+    # second derivatives and of gradients), and measured to change nothing the
+    # benchmarks can tell at half the kernel time (docs/cost.md, change 3).
+    reduced_quadrature: bool = False
 
 
     @property
@@ -289,7 +294,7 @@ def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Eff
     return Effect(f"fibre_{mode}[{name}]", 0.5 * beta * m ** 2,
                   [PenaltyTerm(director, lambda nu: beta * T_ref(nu) ** 2)],
                   interior_penalty="incomplete" if mode == "geodesic" else "lagged",
-                  P=beta * m * ufl.outer(director, T), fibre=fibre,
+                  P=beta * m * ufl.outer(director, T), fibre=fibre, reduced_quadrature=True,
                   tau=2 * ufl.sym(ufl.diff(W_route, a)),
                   **{("Mbar0" if mode == "geodesic" else "M0"): couple})
 

@@ -93,8 +93,8 @@ class StrainPoints:
     def _tangent(self, effect, used):
         """The MIP cell tangent (a) of ``effect``, which sees the measures ``used``."""
         p = self.problem
-        degree = effect.quadrature_degree or p.quadrature_degree
-        dx = p.dx if effect.quadrature_degree is None else p.dx(degree=effect.quadrature_degree)
+        degree = p.quadrature_degree_of(effect)
+        dx = p.dx(degree=degree)
         stars = [ufl.variable(m) for m in self._stars(degree, used)]
         W = ufl.replace(effect.W, {self.measures[k]: s for k, s in zip(used, stars)})
         stresses = [ufl.diff(W, s) for s in stars]                      # W'(e*)

@@ -91,6 +91,8 @@ class ShellProblem:
         self.h = c1.cell_height(mesh)
         # linearisation states of the symmetrising terms (c1.VARIANTS), made on demand
         self._linearisation = {}
+        # a scene's degree holds for every effect; None: per effect (quadrature_degree_of)
+        self.scene_quadrature_degree = quadrature_degree
         self.quadrature_degree = quadrature_degree or 2 * degree
         q = {"quadrature_degree": self.quadrature_degree}
         self.dx = ufl.Measure("dx", domain=mesh, metadata=q)
@@ -223,10 +225,10 @@ class ShellProblem:
         return self._unlag(sum(parts)) if parts else None
 
     def _slope_edge_residual(self, effect, edge, u_D, plane_normal):
-        ip = self.edge_terms(effect)
+        ip, ds = self.edge_terms(effect), self.ds(edge.tag, degree=self.quadrature_degree_of(effect))
         if plane_normal is None:
-            return c1.clamped_edge(effect, self.kin, self.u, self.v, u_D, ip, self.ds(edge.tag))
-        return c1.symmetry_edge(effect, self.kin, self.v, plane_normal, ip, self.ds(edge.tag))
+            return c1.clamped_edge(effect, self.kin, self.u, self.v, u_D, ip, ds)
+        return c1.symmetry_edge(effect, self.kin, self.v, plane_normal, ip, ds)
 
     # -- interior penalty ----------------------------------------------------
     def variant(self, effect) -> str:
@@ -287,13 +289,23 @@ class ShellProblem:
         self.external.append(ufl.dot(f, self.v) * self.kin.reference.area_ratio * self.dx)
 
     # -- forms ---------------------------------------------------------------
+    def quadrature_degree_of(self, effect) -> int:
+        """Quadrature degree of ``effect``'s cell and edge integrals: its own if it
+        sets one, else the scene's, else ``2(p - 1)`` for the effects marked
+        ``reduced_quadrature`` (the fibre bending terms) and ``2p`` for the rest."""
+        if effect.quadrature_degree is not None:
+            return effect.quadrature_degree
+        if self.scene_quadrature_degree is not None:
+            return self.scene_quadrature_degree
+        return 2 * (self.degree - 1) if effect.reduced_quadrature else 2 * self.degree
+
     def effect_residual(self, effect):
         """Residual 1-form of one effect: cell part plus, if it sees ``x_,ab``, its edge terms."""
         kin = self.kin
-        dx = self.dx if effect.quadrature_degree is None else self.dx(degree=effect.quadrature_degree)
-        form = ufl.derivative(effect.W * kin.reference.area_ratio * dx, self.state, self.test)
+        degree = self.quadrature_degree_of(effect)
+        form = ufl.derivative(effect.W * kin.reference.area_ratio * self.dx(degree=degree), self.state, self.test)
         if effect.second_order:
-            form += c1.interior_edges(effect, kin, self.u, self.v, self.edge_terms(effect), self.dS)
+            form += c1.interior_edges(effect, kin, self.u, self.v, self.edge_terms(effect), self.dS(degree=degree))
             for slope_edge in self.slope_edges:
                 form += self._slope_edge_residual(effect, *slope_edge)
         return form

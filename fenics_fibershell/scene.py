@@ -583,7 +583,7 @@ def _validate(raw: dict, path: Path) -> Scene:
 
     d = top.sub("discretisation")
     degree = d.get("degree", int, default=2, choices=(2, 3, 4))
-    d.get("quadrature_degree", int, default=2 * degree, check=positive)
+    d.get("quadrature_degree", int, default=None, check=positive)     # None: per effect
     d.get("penalty", float, default=8.0 * degree ** 2, check=positive)
     from .c1 import VARIANTS
     d.get("interior_penalty", str, default="auto", choices=("auto", *VARIANTS))
