@@ -443,6 +443,22 @@ def has_interior_facet_integrals(form) -> bool:
     return len(form.integral_ids(dolfinx.fem.IntegralType.interior_facet)) > 0
 
 
+def on_whole_space(form) -> bool:
+    """Whether a compiled form's test space is its mesh's whole space (not a subspace)."""
+    return not form.function_spaces[0].component()
+
+
+def coupling_form(W, interior_facets: bool):
+    """A bilinear form on all of ``W`` that couples every unknown of a cell with every
+    other (with ``interior_facets``, of a facet's two cells): the sparsity of
+    tangents whose parts are on subspaces of ``W``.  Never assembled."""
+    trial, test = ufl.TrialFunction(W), ufl.TestFunction(W)
+    form = ufl.inner(trial, test) * ufl.dx(metadata={"quadrature_degree": 0})
+    if interior_facets:
+        form += ufl.inner(ufl.avg(trial), ufl.avg(test)) * ufl.dS(metadata={"quadrature_degree": 0})
+    return form
+
+
 def create_matrix(form):
     """The PETSc matrix of a compiled bilinear form: block AIJ (``baij``) on spaces
     with a block size (the shell's 3-vectors), which inserts each node's 3 x 3 block
@@ -482,6 +498,7 @@ class CSRStaging:
 
     def assemble_into(self, A, forms, bcs, diagonal) -> None:
         self.matrix.set(0.0)
+        forms = _diagonal_last(forms)
         for k, form in enumerate(forms):
             dolfinx.fem.assemble_matrix(self.matrix, form, bcs, diagonal=diagonal if k == len(forms) - 1 else 0.0)
         self.matrix.finalize()              # ghost rows summed into their owners
@@ -529,9 +546,19 @@ def set_bc_residual(b, bcs, x):
     dolfinx.fem.petsc.set_bc(b, bcs, x, -1.0)
 
 
+def _diagonal_last(forms) -> list:
+    """``forms`` in assembly order: the one that sets the constrained diagonal, the
+    last on the whole space, moved to the end (a form on a subspace sets only its
+    own constrained rows, and each call *inserts* its diagonal over the last)."""
+    last = max((k for k, form in enumerate(forms) if on_whole_space(form)), default=len(forms) - 1)
+    return forms[:last] + forms[last + 1:] + forms[last:last + 1]
+
+
 def assemble_matrix_into(A, forms, bcs, diagonal=1.0):
     """``A = sum of forms`` with constrained rows and columns replaced by ``diagonal``
-    times the identity (through ``A``'s :class:`CSRStaging` if it has one)."""
+    times the identity (through ``A``'s :class:`CSRStaging` if it has one).  Forms
+    on a subspace (:meth:`problem.ShellProblem.on_displacement`) add into its rows
+    and columns."""
     staged = _STAGING.get(A.handle)
     if staged is not None and staged[0]() is A:
         staged[1].assemble_into(A, forms, bcs, diagonal)
@@ -539,6 +566,7 @@ def assemble_matrix_into(A, forms, bcs, diagonal=1.0):
     A.zeroEntries()
     # Each call adds its form, then *inserts* the constrained diagonal: flush after
     # each, since PETSc must not mix inserted and added values; the last sets it.
+    forms = _diagonal_last(forms)
     for k, form in enumerate(forms):
         dolfinx.fem.petsc.assemble_matrix(A, form, bcs, diagonal=diagonal if k == len(forms) - 1 else 0.0)
         A.assemblyBegin(PETSc.Mat.AssemblyType.FLUSH)

@@ -60,10 +60,12 @@ def by_integral_type(form) -> dict:
     return {kind: ufl.Form(integrals) for kind, integrals in groups.items()}
 
 
-def insertion_stand_in(form, trial, test):
-    """``form``'s integrals (same type, edges, element matrices) with the integrand
-    ``trial . test`` (averaged on interior facets, coupling both cells) on one
-    quadrature point: the assembly loop and matrix insertion without the physics."""
+def insertion_stand_in(form):
+    """``form``'s integrals (same type, edges, arguments, element matrices) with the
+    integrand ``trial . test`` (averaged on interior facets, coupling both cells) on
+    one quadrature point: the assembly loop and matrix insertion without the physics."""
+    test, trial = sorted(form.arguments(), key=lambda argument: argument.number())
+
     def integrand(kind):
         return ufl.inner(ufl.avg(trial), ufl.avg(test)) if kind == "interior_facet" else ufl.inner(trial, test)
     return ufl.Form([i.reconstruct(integrand=integrand(i.integral_type()), metadata={"quadrature_degree": 0})
@@ -109,7 +111,7 @@ def profile(scene_name, cells, log=print) -> dict:
         residuals = by_integral_type(F)
         for kind, part in by_integral_type(J).items():
             jacobian, stand_in, residual = (compat.compile_expanded(f) for f in
-                                            (part, insertion_stand_in(part, p.trial, p.test), residuals[kind]))
+                                            (part, insertion_stand_in(part), residuals[kind]))
             alone = clock(lambda: compat.assemble_matrix_into(p.A, [jacobian], p.bcs, diagonal=0.0))
             covered.axpy(1.0, p.A)
             insertion = clock(lambda: compat.assemble_matrix_into(p.A, [stand_in], p.bcs, diagonal=0.0))

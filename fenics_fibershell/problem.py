@@ -54,7 +54,8 @@ class ShellProblem:
     """Kirchhoff–Love shell over a parameter mesh.
 
     ``X_map(xi)`` is the reference map; ``degree`` the Lagrange degree (>= 2);
-    ``alpha`` the interior-penalty factor; ``interior_penalty`` the edge-term
+    ``quadrature_degree`` that of every effect, or None for each effect's own
+    (:meth:`quadrature_degree_of`); ``alpha`` the interior-penalty factor; ``interior_penalty`` the edge-term
     variant (a key of :data:`c1.VARIANTS`, or ``"auto"``: :meth:`variant`).  ``multipliers``
     are the elements ``(family, degree)`` of scalar Lagrange-multiplier fields that
     join the displacement in a mixed space; they are ``self.q`` (e:constrainedW).
@@ -75,6 +76,11 @@ class ShellProblem:
         if multipliers:
             parts, tests = ufl.split(self.state), ufl.split(self.test)
             self.u, self.v, self.q = parts[0], tests[0], list(parts[1:])
+            # the arguments of the effects that do not see the multipliers (on_displacement)
+            zeros = [0.0] * len(multipliers)
+            self._on_displacement = {
+                argument: ufl.as_vector([w[i] for i in range(3)] + zeros)
+                for argument, w in ((self.test, ufl.TestFunction(self.U)), (self.trial, ufl.TrialFunction(self.U)))}
         else:
             self.u, self.v, self.q = self.state, self.test, []
         self.anchor = None             # the proximal multipliers' anchor state, made on demand
@@ -325,7 +331,28 @@ class ShellProblem:
         if self.strain_points is not None:
             forms[:len(self.effects)] = [(name, F, self.strain_points.tangent_of(effect, J))
                                          for effect, (name, F, J) in zip(self.effects, forms)]
+        if self.q:
+            forms[:len(self.effects)] = [(name, *self.on_displacement(F, J)) if not self.sees_multipliers(effect)
+                                         else (name, F, J) for effect, (name, F, J) in zip(self.effects, forms)]
         return forms
+
+    def sees_multipliers(self, effect) -> bool:
+        """Whether ``effect``'s energy involves a multiplier field (a component of
+        the state past the displacement's three, or one it cannot tell)."""
+        for node in ufl.corealg.traversal.unique_pre_traversal(effect.W):
+            if isinstance(node, ufl.classes.Indexed) and node.ufl_operands[0] == self.state:
+                index = node.ufl_operands[1][0]
+                if not isinstance(index, ufl.classes.FixedIndex) or int(index) >= 3:
+                    return True
+        return False
+
+    def on_displacement(self, F, J) -> tuple:
+        """Residual and Jacobian of an effect that does not see the multipliers, with
+        their arguments on the displacement subspace: the same values in the
+        displacement's rows and columns, element matrices without the multipliers'
+        zero blocks (a facet pair's 36 x 36 instead of 48 x 48 with two P1 fields),
+        which insert faster (docs/cost.md, change 4)."""
+        return tuple(compat.expand(ufl.replace(f, self._on_displacement)) for f in (F, J))
 
     def compile(self, jit_params=None, extra=()) -> dict:
         """Compile residual and Jacobian forms, one pair per effect (and loads).
@@ -360,12 +387,19 @@ class ShellProblem:
             self.timings.jit_per_form["strain points"] = time.perf_counter() - start_points
         self.timings.jit_load = time.perf_counter() - load
         self.timings.jit = time.perf_counter() - start
-        # Interior-facet forms have the widest sparsity: cell and boundary couplings are inside it.
-        widest = next((J for J in self.jacobian_forms if compat.has_interior_facet_integrals(J)),
-                      self.jacobian_forms[0])
-        self.A = compat.create_matrix(widest)
+        self.A = compat.create_matrix(self._pattern_form(jit_params))
         self.b = compat.create_vector(self.residual_forms[0])
         return compiled
+
+    def _pattern_form(self, jit_params):
+        """A compiled bilinear form with the sparsity of the tangent: the first
+        interior-facet Jacobian (cell and boundary couplings are inside it) if it is
+        on the whole space, else a stand-in on the whole space with its couplings."""
+        facets = [J for J in self.jacobian_forms if compat.has_interior_facet_integrals(J)]
+        widest = (facets or self.jacobian_forms)[0]
+        if compat.on_whole_space(widest):
+            return widest
+        return compat.compile_form(compat.coupling_form(self.W, interior_facets=bool(facets)), jit_params)
 
     @property
     def num_dofs(self) -> int:

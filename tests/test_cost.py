@@ -40,7 +40,7 @@ def test_the_parts_by_integral_type_add_up_and_the_stand_in_inserts_the_same_ent
         return [tuple(A.getRow(i)[0]) for i in range(A.getSize()[0])]
     for kind, part in parts.items():
         total.axpy(1.0, assembled(part, whole.duplicate()))
-        stand_in = cost.insertion_stand_in(part, u, v)
+        stand_in = cost.insertion_stand_in(part)
         assert [i.integral_type() for i in stand_in.integrals()] == [kind]
         assert pattern(assembled(stand_in)) == pattern(assembled(part)), kind
     total.axpy(-1.0, whole)

@@ -93,3 +93,39 @@ def test_auto_augmentation_needs_a_modulus_to_scale_from(tmp_path):
     scene = variant("inextensible.toml", {"energy[0].mu": 0.0, "energy[2].eps_a": 0.0})
     with pytest.raises(SceneError, match=r"energy\[1\]\.augmentation"):
         Simulation(scene, comm, **quiet)
+
+
+def test_effects_without_multipliers_assemble_on_the_displacement_the_same_tangent(monkeypatch):
+    """With multipliers in the space, the effects whose energy does not see them
+    take their arguments on the displacement subspace (smaller element matrices).
+    At a random state the residual and the tangent (constrained rows included)
+    equal those of the same effects on the whole mixed space, serially (through the
+    CSR staging) and on 2 ranks (PETSc's insertion)."""
+    import numpy as np
+    from fenics_fibershell import compat, problem, solver
+
+    def assembled(sim):
+        p = sim.problem
+        p.compile()
+        rng = np.random.default_rng(0)
+        x = compat.petsc_vector(p.state)
+        owned = compat.num_owned_dofs(p.W)
+        start = p.W.dofmap.index_map.local_range[0]
+        x.array[:] = 1e-2 * rng.standard_normal(compat.num_global_dofs(p.W))[start:start + owned]
+        compat.ghost_update(x)
+        solver.assemble_residual(p, x)
+        solver.assemble_jacobian(p, x)
+        return p, p.b.copy(), p.A.copy()
+
+    scene = load(BIAS, {"geometry.cells": [3, 6]})
+    p, b, A = assembled(Simulation(scene, comm, **quiet))
+    sees = {e.name: p.sees_multipliers(e) for e in p.effects}
+    assert sees == {"matrix": False, "fibre_angle[warp,weft]": False, "inextensible[warp]": True,
+                    "inextensible[weft]": True, "fibre_geodesic[warp]": False, "fibre_geodesic[weft]": False}
+    assert [compat.on_whole_space(J) for J in p.jacobian_forms] [:len(sees)] == list(sees.values())
+    monkeypatch.setattr(problem.ShellProblem, "on_displacement", lambda self, F, J: (F, J))
+    p_whole, b_whole, A_whole = assembled(Simulation(scene, comm, **quiet))
+    assert all(compat.on_whole_space(J) for J in p_whole.jacobian_forms)
+    A.axpy(-1.0, A_whole)
+    b.axpy(-1.0, b_whole)
+    assert A.norm() <= 1e-14 * A_whole.norm() and b.norm() <= 1e-14 * b_whole.norm()
