@@ -59,7 +59,7 @@ class Effect:
     # bending terms keep "incomplete": no gain measured (the annulus agrees to 4
     # digits) and 20% less compile time (docs/accuracy.md, "Interior-penalty variants").
     interior_penalty: str = "lagged"
-    quadrature_degree: int | None = None   # of the cell integral; None: the discretisation's
+    quadrature_degree: int | None = None   # of its cell and edge integrals; None: ShellProblem.quadrature_degree_of
     # Integrated at 2(p - 1) instead of 2p unless the scene sets a degree: enough to
     # integrate its linearised energy on flat affine cells exactly (products of
     # second derivatives and of gradients), and measured to change nothing the

@@ -55,10 +55,11 @@ class ShellProblem:
 
     ``X_map(xi)`` is the reference map; ``degree`` the Lagrange degree (>= 2);
     ``quadrature_degree`` that of every effect, or None for each effect's own
-    (:meth:`quadrature_degree_of`); ``alpha`` the interior-penalty factor; ``interior_penalty`` the edge-term
-    variant (a key of :data:`c1.VARIANTS`, or ``"auto"``: :meth:`variant`).  ``multipliers``
-    are the elements ``(family, degree)`` of scalar Lagrange-multiplier fields that
-    join the displacement in a mixed space; they are ``self.q`` (e:constrainedW).
+    (:meth:`quadrature_degree_of`); ``alpha`` the interior-penalty factor;
+    ``interior_penalty`` the edge-term variant (a key of :data:`c1.VARIANTS`, or
+    ``"auto"``: :meth:`variant`).  ``multipliers`` are the elements ``(family,
+    degree)`` of scalar Lagrange-multiplier fields that join the displacement in a
+    mixed space; they are ``self.q`` (e:constrainedW).
     """
 
     def __init__(self, mesh, facet_tags, edges: dict, X_map, degree=2, quadrature_degree=None,
