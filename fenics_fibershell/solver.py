@@ -36,6 +36,13 @@ SNES_OPTIONS = {
 # inf-sup constant of a multiplier mode and k the fibres' stiffness: slow for
 # the weakly controlled modes of fine meshes unless s is large.
 PROXIMAL_FACTORS = (30.0, 1e3)
+# The second solve keeps the tangent (and its factorisation) of its first
+# iteration: it converges linearly anyway, and on the 24 x 48 bias extension it
+# took 127 iterations this way instead of 64 but 27% less time (docs/cost.md).
+# Such an iteration costs a residual and a back-substitution, so the solve may
+# take this many times SNES's iteration limit (40 x 80 cells needed over 25).
+PROXIMAL_SECOND_LAG = {"snes_lag_jacobian": -2, "snes_lag_preconditioner": -2}
+PROXIMAL_SECOND_ITERATIONS = 4
 
 # MIP's tangent-predictor attempt of a load step gives way to the next predictor
 # after this many iterations (LoadStepper._solve_from); a converging MIP step takes
@@ -184,7 +191,7 @@ class Newton:
         self.iterative = self.snes.getKSP().getType() != PETSc.KSP.Type.PREONLY
         self.snes.setFunction(lambda snes, x, b: residual(x), problem.b)
         self.snes.setJacobian(lambda snes, x, A, P: jacobian(x), problem.A)
-        self.snes.setConvergenceHistory()
+        self.snes.setConvergenceHistory(reset=True)     # each solve's own |F| history
         self.x = compat.petsc_vector(problem.state).copy()
         # MIP (mip.py): the strains before each iteration, from the last iterate or,
         # before the first, from `strain_base` (a load step's converged state)
@@ -203,6 +210,12 @@ class Newton:
             self._previous = x.copy()
         else:
             x.copy(self._previous)
+
+    def _set_options(self, options: dict) -> None:
+        """Change SNES ``options`` under this solver's prefix (removed by :meth:`close`)."""
+        keys = set_options(self.snes.getOptionsPrefix(), options)
+        self._options += [key for key in keys if key not in self._options]
+        self.snes.setFromOptions()
 
     def close(self):
         """Remove this solver's PETSc options (:func:`clear_options`) and destroy its SNES."""
@@ -257,27 +270,15 @@ class Newton:
         determined (fibres held at both ends) the anchor fixes it, while the
         iterates stretch such fibres.  The second starts from that solution and
         moves the anchor to every iterate, so it converges to the saddle point
-        itself, with the larger proximal step of :data:`PROXIMAL_FACTORS`."""
+        itself, with the larger proximal step of :data:`PROXIMAL_FACTORS`
+        (:meth:`_proximal_newton`)."""
         p = self.problem
         p.t.value = t
         p.update_boundary_values()
         guess.copy(self.x)
         compat.set_bc_values(self.x, p.bcs)
         anchor = compat.petsc_vector(p.anchor).copy() if p.anchor is not None else None
-        ok, its, linear_its = self._newton()
-        if ok and anchor is not None:
-            # the second solve's target is the first's, |F| <= rtol |F(guess)|: its own
-            # start is already close to it
-            rtol, atol, stol, max_it = self.snes.getTolerances()
-            first = self.snes.getConvergenceHistory()[0][0]
-            self.snes.setTolerances(atol=max(atol, rtol * first))
-            p.anchor_follows, p.proximal_factor.value = True, PROXIMAL_FACTORS[1]
-            try:
-                ok, more, more_linear = self._newton()
-            finally:
-                p.anchor_follows, p.proximal_factor.value = False, PROXIMAL_FACTORS[0]
-                self.snes.setTolerances(atol=atol)
-            its, linear_its = its + more, linear_its + more_linear
+        ok, its, linear_its = self._newton() if anchor is None else self._proximal_newton()
         if ok:
             compat.assign_vector(p.state, self.x)
         elif anchor is not None:
@@ -285,6 +286,29 @@ class Newton:
         if anchor is not None:
             anchor.destroy()
         return ok, its, linear_its
+
+    def _proximal_newton(self) -> tuple[bool, int, int]:
+        """The two Newton solves of :meth:`_solve_once`.  The second, anchor
+        following and its tangent that of its first iteration
+        (:data:`PROXIMAL_SECOND_LAG`, up to :data:`PROXIMAL_SECOND_ITERATIONS`
+        times SNES's iteration limit), stops at the first's target
+        ``|F| <= rtol |F(guess)|``: its own start is already close to it."""
+        p = self.problem
+        ok, its, linear_its = self._newton()
+        if not ok:
+            return ok, its, linear_its
+        start = self.snes.getConvergenceHistory()[0][0]
+        rtol, atol, stol, max_it = self.snes.getTolerances()
+        self._set_options({**PROXIMAL_SECOND_LAG, "snes_max_it": PROXIMAL_SECOND_ITERATIONS * max_it})
+        self.snes.setTolerances(atol=max(atol, rtol * start))
+        p.anchor_follows, p.proximal_factor.value = True, PROXIMAL_FACTORS[1]
+        try:
+            ok, more, more_linear = self._newton()
+        finally:
+            p.anchor_follows, p.proximal_factor.value = False, PROXIMAL_FACTORS[0]
+            self._set_options({**{key: self.option_values.get(key, 1) for key in PROXIMAL_SECOND_LAG},
+                               "snes_max_it": max_it})
+        return ok, its + more, linear_its + more_linear
 
     def _newton(self) -> tuple[bool, int, int]:
         p = self.problem
@@ -396,8 +420,7 @@ class LoadStepper(Newton):
         limits = ({"snes_max_it": min(MIP_ATTEMPT_ITERATIONS, self.snes.getTolerances()[3]),
                    "snes_divergence_tolerance": 1.0} if on else
                   {key: self.option_values[key] for key in ("snes_max_it", "snes_divergence_tolerance")})
-        set_options(self.snes.getOptionsPrefix(), limits)
-        self.snes.setFromOptions()
+        self._set_options(limits)
 
     def _solve_from(self, t, target, saved, predictors) -> tuple[bool, int, int, str]:
         """Newton to ``target`` from each of ``predictors`` (:meth:`_order_predictors`)

@@ -129,3 +129,44 @@ def test_effects_without_multipliers_assemble_on_the_displacement_the_same_tange
     A.axpy(-1.0, A_whole)
     b.axpy(-1.0, b_whole)
     assert A.norm() <= 1e-14 * A_whole.norm() and b.norm() <= 1e-14 * b_whole.norm()
+
+
+def test_second_proximal_solve_keeps_its_first_tangent(monkeypatch):
+    """The second proximal solve of a load step (anchor following) assembles the
+    tangent once, at its first iteration, and reuses it, with a larger iteration
+    limit: more iterations than tangents, and the bias extension's force on 4 x 8
+    cells the same as with a new tangent in every iteration to 1e-8 (both stop at
+    the same residual, not at the same point).  After it the options are back."""
+    from petsc4py import PETSc
+    from fenics_fibershell import solver
+    scene = {"geometry.cells": [4, 8], "solver.steps": 4}
+    counts = {"tangents": 0, "iterations": 0, "limits": set(), "after": set()}
+    assemble, newton, proximal = solver.assemble_jacobian, solver.Newton._newton, solver.Newton._proximal_newton
+
+    def counted_assembly(problem, x=None):
+        counts["tangents"] += problem.anchor_follows
+        assemble(problem, x)
+
+    def counted_newton(self):
+        ok, its, linear_its = newton(self)
+        if self.problem.anchor_follows:
+            counts["iterations"] += its
+            counts["limits"].add(self.snes.getTolerances()[3])
+        return ok, its, linear_its
+
+    def restored(self):
+        result = proximal(self)
+        lag = PETSc.Options().getInt(self.snes.getOptionsPrefix() + "snes_lag_jacobian", 1)
+        counts["after"].add((self.snes.getTolerances()[3], lag))
+        return result
+    monkeypatch.setattr(solver, "assemble_jacobian", counted_assembly)
+    monkeypatch.setattr(solver.Newton, "_newton", counted_newton)
+    monkeypatch.setattr(solver.Newton, "_proximal_newton", restored)
+    lagged = Simulation(load(BIAS, scene), comm, **quiet).run()
+    assert counts["limits"] == {solver.PROXIMAL_SECOND_ITERATIONS * 25} and counts["after"] == {(25, 1)}
+    assert 0 < counts["tangents"] <= len(lagged["newton_iterations"]) < counts["iterations"]
+    monkeypatch.setattr(solver, "PROXIMAL_SECOND_LAG", {})
+    fresh = Simulation(load(BIAS, scene), comm, **quiet).run()
+    assert lagged["status"] == fresh["status"] == "ok"
+    assert sum(fresh["newton_iterations"]) < sum(lagged["newton_iterations"])
+    assert abs(lagged["outputs"]["force"] / fresh["outputs"]["force"] - 1) < 1e-8
