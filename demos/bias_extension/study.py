@@ -15,7 +15,8 @@ refinement; without it the computed boundary layer is as wide as the mesh allows
 and shrinks with ``h``, while Newton still converges at every step.
 
 Run ``python3 demos/bias_extension/study.py --out results/bias_extension``
-(``--quick`` for two meshes; also under ``mpirun -n 2``).  It writes
+(``--quick`` for two meshes; also under ``mpirun -n 2``; ``--meshes 32 40
+--beta-g-only`` is the fine-mesh check of docs/hard-cases.md, 13 min on 2 ranks).  It writes
 ``bias_extension.json``, ``force_displacement.png``, ``zones_along_path.png``,
 ``shear_maps.png`` and ``profiles.png``.
 """
@@ -169,11 +170,14 @@ def main():
     parser.add_argument("--quick", action="store_true", help="two meshes instead of four")
     parser.add_argument("--meshes", type=int, nargs="+", help="n for the n x 2n meshes (default 8 12 16 24)")
     parser.add_argument("--beta-g", type=float, default=1e-4)
+    parser.add_argument("--beta-g-only", action="store_true",
+                        help="only the runs at --beta-g: no beta_g = 0 and no stiff-fibre runs")
     args = parser.parse_args()
     log = (lambda m: print(m, flush=True)) if comm.rank == 0 else (lambda m: None)
     meshes = args.meshes or ((8, 16) if args.quick else (8, 12, 16, 24))
     runs, maps = [], {}
-    for beta_g in (args.beta_g, 0.0):
+    betas = (args.beta_g,) if args.beta_g_only else (args.beta_g, 0.0)
+    for beta_g in betas:
         for cells in meshes:
             log(f"bias extension: beta_g = {beta_g:g}, {cells} x {2 * cells} cells")
             row, field = run_case(cells, beta_g, log)
@@ -182,7 +186,7 @@ def main():
             z = row["zones"]
             log(f"  zones A/B/C: {z['A']:.2f}/{z['B']:.2f}/{z['C']:.2f} deg (net: {row['gamma_pin_jointed']:.2f}/"
                 f"{row['gamma_pin_jointed'] / 2:.2f}/0); transition width {row['width']:.4f}")
-    for beta_g in (args.beta_g, 0.0):            # strong, extensible fibres: eps_L / eps_a = 1e4
+    for beta_g in () if args.beta_g_only else betas:   # strong, extensible fibres: eps_L / eps_a = 1e4
         log(f"bias extension, stiff fibres: beta_g = {beta_g:g}, {meshes[-1]} x {2 * meshes[-1]} cells")
         row, _ = run_case(meshes[-1], beta_g, log, stiff=True)
         runs.append(row)
