@@ -66,6 +66,8 @@ from typing import Callable
 import ufl
 from ufl import avg, dot, grad, jump
 
+from .energy import DoubleForce
+
 i, = ufl.indices(1)
 al, be = ufl.indices(2)
 
@@ -121,8 +123,9 @@ def edge_length(h):
 
 
 def double_force(effect, kin):
-    """``P = dW/dx_,ab``: the effect's closed form, or UFL's derivative if the
-    kinematics carry the Hessian as a variable (slower to compile)."""
+    """``P = dW/dx_,ab``: the effect's closed form (an :class:`energy.DoubleForce`
+    or a tensor), or UFL's derivative if the kinematics carry the Hessian as a
+    variable (slower to compile)."""
     if effect.P is not None:
         return effect.P
     if kin.G is None:
@@ -131,10 +134,19 @@ def double_force(effect, kin):
     return ufl.diff(effect.W, kin.G)
 
 
-def _consistency(P_weighted, dj, nu):
-    """``-P : (dj (x) nu (x) nu)``: the edge part of ``int P : delta x_,ab``;
-    with ``P -> dP[v]`` and ``dj -> j`` it is the symmetrising term."""
-    return -P_weighted[i, al, be] * dj[i] * nu[al] * nu[be]
+def across(P, nu):
+    """``P^i_ab nu^a nu^b`` (a 3-vector) of a double force ``P``, contracted with
+    the normal before ``P``'s factors meet the arguments (:class:`energy.DoubleForce`)."""
+    if isinstance(P, DoubleForce):
+        return P.across(nu)
+    return ufl.as_vector(P[i, al, be] * nu[al] * nu[be], i)
+
+
+def _consistency(P_across, dj):
+    """``-P : (dj (x) nu (x) nu) = -(P : nu nu) . dj`` from ``P_across = P : nu nu``
+    (:func:`across`): the edge part of ``int P : delta x_,ab``; with ``P -> dP[v]``
+    and ``dj -> j`` it is the symmetrising term."""
+    return -dot(P_across, dj)
 
 
 def interior_edges(effect, kin, u, v, ip: InteriorPenalty, dS):
@@ -144,10 +156,11 @@ def interior_edges(effect, kin, u, v, ip: InteriorPenalty, dS):
     j, dj = jump(grad(u), nu), jump(grad(v), nu)
     form = 0
     if ip.consistent:
-        P = double_force(effect, kin)
-        form += _consistency(avg(sqrtA * P), dj, nu("+"))
+        # P : nu nu is even in nu, so each side may take its own normal
+        P_across = sqrtA * across(double_force(effect, kin), nu)
+        form += _consistency(avg(P_across), dj)
         if ip.symmetrised:
-            form += _consistency(avg(sqrtA * ip.tangent(P)), j, nu("+"))
+            form += _consistency(avg(ip.tangent(P_across)), j)
     penalty = 0
     for term in effect.penalties:
         q = avg(term.director)
@@ -173,7 +186,7 @@ def clamped_edge(effect, kin, u, v, u_D, ip: InteriorPenalty, ds):
         form = 0
         for term in effect.penalties:
             q = term.director
-            m = P[i, al, be] * q[i] * nu[al] * nu[be]
+            m = dot(across(P, nu), q)
             if q is kin.current.n:
                 m = m * dot(x_nu, t_D) / dot(t_D, t_D)
             form += -ip.tangent(kin.reference.area_ratio * m) * dot(q, j)
@@ -193,7 +206,7 @@ def symmetry_edge(effect, kin, v, plane_normal, ip: InteriorPenalty, ds):
     nu = ufl.FacetNormal(v.ufl_domain())
     Pi = ufl.Identity(3) - ufl.outer(plane_normal, plane_normal)
     j = Pi * grad(kin.current.x) * nu                   # zero for a mirror-symmetric solution
-    symmetrising = lambda P: _consistency(kin.reference.area_ratio * ip.tangent(P), j, nu)
+    symmetrising = lambda P: _consistency(ip.tangent(kin.reference.area_ratio * across(P, nu)), j)
     return _slope_edge(effect, kin, j, Pi * grad(v) * nu, nu, ip, 2, ds, symmetrising, {})
 
 
@@ -205,7 +218,7 @@ def _slope_edge(effect, kin, j, dj, nu, ip, penalty_factor, ds, symmetrising, ro
     form = 0
     if ip.consistent:
         P = double_force(effect, kin)
-        form += _consistency(sqrtA * P, dj, nu)
+        form += _consistency(sqrtA * across(P, nu), dj)
         if ip.symmetrised:
             form += symmetrising(P)
     penalty = 0

@@ -3,13 +3,14 @@
 One Newton iteration (:func:`solver.newton_iteration`: assemble ``F`` and ``J``,
 refactorise, solve) of a scene at ``t = 1``, taken apart with a stopwatch:
 
-- the **kernels** of each effect, by integral type (cells, interior facets,
+- the **kernels** of each form (a kernel group of effects,
+  :meth:`problem.ShellProblem.kernel_group`), by integral type (cells, interior facets,
   boundary edges): each part of the Jacobian is compiled and assembled alone,
   less the same loop with a stand-in kernel that does almost nothing (a
   one-point mass form of that integral type);
 - the **matrix insertion**: that stand-in loop (element matrices of the same
   size, added into the same PETSc matrix);
-- the residual, by effect (its insertion is a vector add);
+- the residual, by form (its insertion is a vector add);
 - the **linear solve**: MUMPS's numeric refactorisation and the solve; and for
   scale one full LU factorisation (analysis + numeric).
 
@@ -105,7 +106,7 @@ def profile(scene_name, cells, log=print) -> dict:
     covered.zeroEntries()
     b = p.b.duplicate()
     parts = []
-    for name, F, J in p.named_forms():
+    for name, F, J in p.grouped_forms():
         if J is None:
             continue
         residuals = by_integral_type(F)
@@ -150,7 +151,7 @@ def summary_markdown(doc) -> str:
                      f"{r['lu_s']:.3f} s | {r['parts_cover_jacobian']:.1e} |")
     for r in doc["rows"]:
         lines += ["", f"**{r['scene']}, {r['dofs']} dofs**: each part of the Jacobian assembled alone", "",
-                  "| effect | integral | quadrature points | J alone | insertion (stand-in) | kernel | F alone |",
+                  "| effects (one form) | integral | quadrature points | J alone | insertion (stand-in) | kernel | F alone |",
                   "|---|---|---|---|---|---|---|"]
         lines += [f"| {q['effect']} | {q['integral']} | {q['points']} | {q['jacobian_alone_s']:.4f} s | "
                   f"{q['insertion_s']:.4f} s | {q['kernel_s']:.4f} s | {q['residual_s']:.4f} s |" for q in r["parts"]]

@@ -36,12 +36,39 @@ class PenaltyTerm:
 
 
 @dataclass
+class DoubleForce:
+    """A double force ``P = dW/dx_,ab = scale director (x) T^ab`` in factors.
+
+    Every built-in second-order term has this form (``director`` the current
+    ``n`` or ``c_i``, ``T`` a 2x2 tensor, ``scale`` a scalar).  The edge terms
+    need ``P`` only through :meth:`across`; contracting ``T`` with the edge
+    normal before ``scale`` and ``director`` meet the arguments keeps FFCx's
+    argument factorisation, and so the edge kernels, about three times smaller
+    than the contraction of the whole tensor (docs/cost.md, change 6).
+    """
+    director: object
+    T: object
+    scale: object = 1.0
+
+    @property
+    def tensor(self):
+        """``P`` as a UFL tensor of shape (3, 2, 2)."""
+        return self.scale * ufl.outer(self.director, self.T)
+
+    def across(self, nu):
+        """``P^i_ab nu^a nu^b``: the 3-vector that pairs with the jump of ``x_,nu``
+        (force per length for ``nu`` a unit parameter-space normal)."""
+        return (dot(nu, self.T * nu) * self.scale) * self.director
+
+
+@dataclass
 class Effect:
     """A named energy density and its interior-penalty data (empty if first-order).
 
-    ``P``, if given, is ``dW/dx_,ab`` in closed form (shape (3, 2, 2)); else the
-    interior penalty takes ``ufl.diff(W, kin.G)``.  The closed form keeps the
-    edge kernels, and so the compile time, much smaller.
+    ``P``, if given, is ``dW/dx_,ab`` in closed form: a :class:`DoubleForce`
+    or a UFL tensor of shape (3, 2, 2); else the interior penalty takes
+    ``ufl.diff(W, kin.G)``.  The closed form keeps the edge kernels, and so the
+    compile time, much smaller.
     """
     name: str
     W: object
@@ -252,6 +279,8 @@ def _curvature_change(fibre: Fibre, mode: str, measure: str, a, B):
     power = MEASURES.index(measure)          # lam^p: p = 0, 1, 2 for absolute, stretch_excluded, nominal
     if mode == "torsion" and measure == "nominal":
         current = dot(C0, B * L)                                      # T_g = b_ab c0^a L^b
+    elif measure == "nominal":
+        current = dot(L, B * L)                                       # kappa lam^2 = B_ab L^a L^b
     elif mode == "torsion":
         l = L / ufl.sqrt(Lam)
         c_up = ufl.inv(a) * (ufl.sqrt(ufl.det(a)) * _PERMUTATION.T * l)
@@ -277,7 +306,8 @@ def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Eff
     # m is affine in x_,ab: dm/dx_,ab = director (x) T^ab, with T = lam^p l l
     # (normal: kappa_n = n . x_,ab l^a l^b; geodesic: kappa_g = c . x_,ab l^a l^b + ...)
     # or lam^p l c (torsion), p = 0, 1, 2 for absolute, stretch-excluded, nominal;
-    # the nominal T_g has c0 L.  The penalty takes T in the reference state.
+    # the nominal T is L L (lam^2 l l with the lam cancelled), T_g's c0 L.  The
+    # penalty takes T in the reference state.
     power = MEASURES.index(measure)
     l = fibre.l_alpha
     if mode == "torsion":
@@ -286,7 +316,7 @@ def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Eff
     else:
         director = fibre.surface.n if mode == "normal" else fibre.c
         T_ref = lambda nu: dot(L, nu) ** 2
-        T = fibre.lam ** power * ufl.outer(l, l)
+        T = ufl.outer(L, L) if measure == "nominal" else fibre.lam ** power * ufl.outer(l, l)
     a = ufl.variable(fibre.surface.a_ab)
     B = ufl.variable(fibre.bbar_ab if mode == "geodesic" else fibre.surface.b_ab)
     W_route = 0.5 * beta * _curvature_change(fibre, mode, measure, a, B) ** 2
@@ -294,7 +324,7 @@ def fibre_bending(fibre: Fibre, mode: str, beta, measure: str, name: str) -> Eff
     return Effect(f"fibre_{mode}[{name}]", 0.5 * beta * m ** 2,
                   [PenaltyTerm(director, lambda nu: beta * T_ref(nu) ** 2)],
                   interior_penalty="incomplete" if mode == "geodesic" else "lagged",
-                  P=beta * m * ufl.outer(director, T), fibre=fibre, reduced_quadrature=True,
+                  P=DoubleForce(director, T, beta * m), fibre=fibre, reduced_quadrature=True,
                   tau=2 * ufl.sym(ufl.diff(W_route, a)),
                   **{("Mbar0" if mode == "geodesic" else "M0"): couple})
 
@@ -328,7 +358,7 @@ def director_gradient_bending(kin: Kinematics, k: int, H, name: str) -> Effect:
     Mbar0 = sum(H[i][j] * strain[j] * h[i] for i, j in pairs)
     # bbar_ab = sym(l_a w_b) sees x_,gd only through w_b = l^g c . x_,gb + ... (e:bbarab_ok),
     # so P = dW/dx_,gd = c (x) l^g (Mbar0 l)^d.
-    P = ufl.outer(fibre.c, ufl.outer(fibre.l_alpha, Mbar0 * fibre.l_cov))
+    P = DoubleForce(fibre.c, ufl.outer(fibre.l_alpha, Mbar0 * fibre.l_cov))
     # reference slopes of the two strains across an edge with normal nu: (L.nu)(h_i L.nu)
     slope = lambda nu: [dot(L, nu) ** 2, 0.5 * dot(L, nu) * dot(C0, nu)]
     stiffness = lambda nu: sum(H[i][j] * slope(nu)[i] * slope(nu)[j] for i, j in pairs)
@@ -369,7 +399,7 @@ def koiter(kin: Kinematics, E, nu, thickness) -> Effect:
     M0 = bending * H_contract(kin.K_ab)
     # b_ab = n . x_,ab (e:bab): P = dW/dx_,ab = n (x) M0
     return Effect("koiter", W, [PenaltyTerm(kin.current.n, lambda n_: bending * dot(n_, A * n_) ** 2)],
-                  P=ufl.outer(kin.current.n, M0), tau=membrane * H_contract(kin.E_ab), M0=M0)
+                  P=DoubleForce(kin.current.n, M0), tau=membrane * H_contract(kin.E_ab), M0=M0)
 
 
 @declare("koiter", "isotropic St Venant-Kirchhoff (Koiter) shell",

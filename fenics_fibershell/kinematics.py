@@ -195,14 +195,24 @@ class Fibre:
         if mode not in MODES or measure not in MEASURES:
             raise ValueError(f"curvature change needs mode in {MODES} and measure in {MEASURES}, "
                              f"got {mode!r}, {measure!r}")
+        if measure == "nominal":
+            # Lambda^0 = 1: the reference's nominal curvature is kappa^0 itself
+            return self.nominal_curvature(mode) - self.reference.nominal_curvature(mode)
         ref = self.reference.curvature(mode)
         if measure == "absolute":
             return self.curvature(mode) - ref
-        if measure == "stretch_excluded":
-            return self.curvature(mode) * self.lam - ref
-        if mode == "torsion":                                  # T_g = K : L (x) c_0
-            return dot(self.reference.c_alpha, self.surface.b_ab * self.L_alpha) - ref
-        return self.curvature(mode) * self.Lambda - ref
+        return self.curvature(mode) * self.lam - ref
+
+    def nominal_curvature(self, mode: str):
+        """The current term of the nominal measures (e:normcurvature), written
+        without the ``lam`` that cancels, so that its derivatives carry none
+        (units 1/length): ``K_n = kappa_n lam^2 = b_ab L^a L^b`` (e:Kn_bab),
+        ``K_g = kappa_g lam^2 = bbar_ab L^a L^b`` (e:kg1) and ``T_g = b_ab c0^a L^b``.
+        Each is a function of the strain measures ``b_ab``, ``bbar_ab`` (e:WEKoo)."""
+        L = self.L_alpha
+        if mode == "torsion":
+            return dot(self.reference.c_alpha, self.surface.b_ab * L)
+        return dot(L, (self.bbar_ab if mode == "geodesic" else self.surface.b_ab) * L)
 
 
 class Kinematics:

@@ -1,10 +1,12 @@
-"""The discrete problem: spaces, forms per effect, boundary conditions and loads.
+"""The discrete problem: spaces, forms per kernel group of effects, boundary conditions and loads.
 
 A :class:`ShellProblem` holds the displacement space on the parameter mesh,
 the load parameter ``t`` (0 to 1 along the load path), the energy effects and
 the boundary conditions.  :meth:`ShellProblem.compile` JIT-compiles one
-residual and one Jacobian form *per effect* (small kernels compile much faster
-than one large one, and an effect that a scene does not name is never built).
+residual and one Jacobian form per *kernel group* of effects
+(:meth:`ShellProblem.kernel_group`: effects that share their edge data are
+summed, the rest keep kernels of their own, which compile much faster than one
+large one), and an effect that a scene does not name is never built.
 Solving it is :mod:`fenics_fibershell.solver`'s business.
 """
 from __future__ import annotations
@@ -36,8 +38,8 @@ class Timings:
     jit_load: float = 0.0
     assembly: float = 0.0
     solve: float = 0.0
-    jit_per_form: dict = field(default_factory=dict)   # compile or cache lookup per effect (on its rank)
-    jit_compiled: list = field(default_factory=list)   # effects not found in the JIT cache
+    jit_per_form: dict = field(default_factory=dict)   # compile or cache lookup per form (on its rank)
+    jit_compiled: list = field(default_factory=list)   # forms not found in the JIT cache
 
     @property
     def jit_cold(self) -> float:
@@ -319,7 +321,8 @@ class ShellProblem:
 
     def named_forms(self) -> list:
         """``(name, residual, Jacobian or None for dead loads)`` of every effect, tool
-        and the loads, as expanded UFL forms: what :meth:`compile` compiles."""
+        and the loads, as expanded UFL forms (:meth:`grouped_forms` sums the effects'
+        by kernel group for :meth:`compile`)."""
         # internal forces first; the tools' contact forces and the loads are the
         # external side (`load_forms`: dynamics counts their work)
         pairs = [(e.name, self.effect_residual(e)) for e in self.effects]
@@ -336,6 +339,32 @@ class ShellProblem:
             forms[:len(self.effects)] = [(name, *self.on_displacement(F, J)) if not self.sees_multipliers(effect)
                                          else (name, F, J) for effect, (name, F, J) in zip(self.effects, forms)]
         return forms
+
+    def kernel_group(self, effect) -> tuple:
+        """Effects with equal keys are summed into one residual and one Jacobian form:
+        one kernel per integral type and one insertion pass for all of them.  The key:
+        the quadrature degree, the edge-term variant, the arguments (whole space or
+        displacement, :meth:`on_displacement`) and the directors the effect resists.
+        Effects on the same director (out-of-plane bending and torsion of every family
+        resist ``n``) share their jumps and the director's derivatives; on different
+        directors (two families' in-plane bending, ``c_1`` and ``c_2``) the forms stay
+        apart, each family's differing only in constants, so that they share one
+        compiled kernel: merged, they would compile twice as long (docs/cost.md, change 7)."""
+        return (self.quadrature_degree_of(effect), self.variant(effect) if effect.second_order else None,
+                tuple(id(term.director) for term in effect.penalties), bool(self.q) and self.sees_multipliers(effect))
+
+    def grouped_forms(self) -> list:
+        """``(name, residual, Jacobian or None)`` of the forms :meth:`compile` compiles:
+        the effects' forms of :meth:`named_forms` summed by :meth:`kernel_group` (in
+        the order of each group's first effect, named ``a + b + ...``), then the
+        tools' and the loads'."""
+        named = self.named_forms()
+        groups = {}
+        for effect, form in zip(self.effects, named):
+            groups.setdefault(self.kernel_group(effect), []).append(form)
+        merged = [(" + ".join(name for name, _, _ in members), sum(F for _, F, _ in members),
+                   sum(J for _, _, J in members)) for members in groups.values()]
+        return merged + named[len(self.effects):]
 
     def sees_multipliers(self, effect) -> bool:
         """Whether ``effect``'s energy involves a multiplier field (a component of
@@ -356,13 +385,14 @@ class ShellProblem:
         return tuple(compat.expand(ufl.replace(f, self._on_displacement)) for f in (F, J))
 
     def compile(self, jit_params=None, extra=()) -> dict:
-        """Compile residual and Jacobian forms, one pair per effect (and loads).
+        """Compile residual and Jacobian forms, one pair per kernel group of effects
+        (:meth:`grouped_forms`), tool and the loads.
 
         All forms are first compiled into the JIT cache, under MPI shared out
         over the ranks (:func:`jit.fill_cache`); then every rank loads them.
         ``extra`` are ``(name, expanded form or None)`` of other forms to share
         the fill (the outputs'); returns them compiled, by name."""
-        named = self.named_forms()
+        named = self.grouped_forms()
         forms = [(name, f) for name, F, J in named for f in (F, J) if f is not None]
         forms += [(name, f) for name, f in extra if f is not None]
         start = time.perf_counter()
@@ -374,9 +404,10 @@ class ShellProblem:
         load = time.perf_counter()
         self.timings.jit_fill = load - start
         self.residual_forms = [compat.compile_expanded(F, jit_params) for _, F, _ in named]
-        # the internal forces (one form per effect) and the tools' and loads' residuals, -f_ext
-        self.internal_forms = self.residual_forms[:len(self.effects)]
-        self.load_forms = self.residual_forms[len(self.effects):]
+        # the internal forces (one form per kernel group) and the tools' and loads' residuals, -f_ext
+        internal = len(named) - len(self.tools) - bool(self.external)
+        self.internal_forms = self.residual_forms[:internal]
+        self.load_forms = self.residual_forms[internal:]
         self.jacobian_forms = [compat.compile_expanded(J, jit_params) for _, _, J in named if J is not None]
         for tool in self.driven_tools:
             tool.drive.force_form, tool.drive.area_form = (

@@ -305,9 +305,9 @@ class Simulation:
         self.outputs.attach(compiled)
         self.mass = modes.MassMatrix(p, compiled["mass"]) if mass else None
         t = p.timings
-        self.log(f"  JIT {t.jit:.1f} s: cache fill {t.jit_fill:.1f} s ({len(t.jit_compiled)} effect(s) compiled"
+        self.log(f"  JIT {t.jit:.1f} s: cache fill {t.jit_fill:.1f} s ({len(t.jit_compiled)} form(s) compiled"
                  f"{' on ' + str(self.comm.size) + ' ranks' if self.comm.size > 1 else ''}), load {t.jit_load:.1f} s; "
-                 "per effect: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.jit_per_form.items()))
+                 "per form: " + ", ".join(f"{k} {v:.1f} s" for k, v in t.jit_per_form.items()))
         reference = compat.petsc_vector(p.state).copy()
         result_modes = {}
         if spec and spec["count"] and spec["about"] == "reference":

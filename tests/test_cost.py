@@ -73,18 +73,18 @@ def test_a_mixed_space_tangent_staged_in_csr_equals_petscs_insertion():
 
 
 def test_the_study_writes_its_json_and_tables(tmp_path):
-    """The picture frame (cells only, cheap to compile): the effects' parts cover
-    the solver's Jacobian to round-off, every time is positive and the table has a
-    row per effect and integral type."""
+    """The picture frame (cells only, cheap to compile): the parts cover the
+    solver's Jacobian to round-off, every time is positive and the table has a row
+    per form (its three effects are one kernel group) and integral type."""
     out = tmp_path / "cost"
     doc = cost.study(out, log=lambda m: None, scenes={"picture_frame.toml": ((4, 4),)})
     stored = json.loads((out / "cost.json").read_text())
     row, = stored["rows"]
     assert row == json.loads(json.dumps(doc["rows"][0]))
     assert row["parts_cover_jacobian"] < 1e-13
-    assert [(q["effect"], q["integral"]) for q in row["parts"]] == [
-        ("fibre_angle[warp,weft]", "cells"), ("fibre_stretch[warp]", "cells"), ("fibre_stretch[weft]", "cells")]
+    group = "fibre_angle[warp,weft] + fibre_stretch[warp] + fibre_stretch[weft]"
+    assert [(q["effect"], q["integral"]) for q in row["parts"]] == [(group, "cells")]
     assert all(row[k] > 0 for k in ("iteration_s", "lu_s", "jacobian_s", "residual_s", "insertion_s"))
     assert row["kernels_by_integral_s"]["interior facets"] == row["kernels_by_integral_s"]["boundary edges"] == 0
     summary = (out / "summary.md").read_text()
-    assert "| fibre_stretch[weft] | cells | 6 |" in summary
+    assert f"| {group} | cells | 6 |" in summary

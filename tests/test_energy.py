@@ -5,7 +5,7 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import energy, geometry, postprocess
+from fenics_fibershell import c1, energy, geometry, postprocess
 from fenics_fibershell.kinematics import MEASURES, MODES, Kinematics
 
 comm = MPI.COMM_WORLD
@@ -38,9 +38,13 @@ def test_closed_form_double_force(setting, check, term):
     else:
         mode, measure = term.split("/")
         effect = energy.fibre_bending(kin.fibres[0], mode, 1.3, measure, "f")
-    _, v = postprocess.evaluate(mesh, {"P": effect.P, "dW/dG": ufl.diff(effect.W, kin.G)})
+    nu = ufl.as_vector([0.6, -0.8])
+    _, v = postprocess.evaluate(mesh, {"P": effect.P.tensor, "dW/dG": ufl.diff(effect.W, kin.G),
+                                       "P nu nu": c1.across(effect.P, nu),
+                                       "P_i nu nu": ufl.as_vector([ufl.dot(effect.P.tensor[i, :, :] * nu, nu) for i in range(3)])})
     sym = lambda P: 0.5 * (P + P.transpose(0, 1, 3, 2))      # only sym(P) meets nu (x) nu
     check(f"P ({term})", sym(v["P"]), sym(v["dW/dG"]), rtol=1e-12)
+    check(f"P : nu nu ({term})", v["P nu nu"], v["P_i nu nu"], rtol=1e-12)
     assert postprocess.global_max(comm, np.abs(v["P"])) > 1e-3
 
 

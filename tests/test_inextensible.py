@@ -122,7 +122,11 @@ def test_effects_without_multipliers_assemble_on_the_displacement_the_same_tange
     sees = {e.name: p.sees_multipliers(e) for e in p.effects}
     assert sees == {"matrix": False, "fibre_angle[warp,weft]": False, "inextensible[warp]": True,
                     "inextensible[weft]": True, "fibre_geodesic[warp]": False, "fibre_geodesic[weft]": False}
-    assert [compat.on_whole_space(J) for J in p.jacobian_forms] [:len(sees)] == list(sees.values())
+    # one form per kernel group: the multiplier constraints on the whole space, the rest on the displacement
+    groups = [name for name, _, _ in p.grouped_forms()]
+    assert groups[:4] == ["matrix + fibre_angle[warp,weft]", "inextensible[warp] + inextensible[weft]",
+                          "fibre_geodesic[warp]", "fibre_geodesic[weft]"]
+    assert [compat.on_whole_space(J) for J in p.jacobian_forms][:4] == [False, True, False, False]
     monkeypatch.setattr(problem.ShellProblem, "on_displacement", lambda self, F, J: (F, J))
     p_whole, b_whole, A_whole = assembled(Simulation(scene, comm, **quiet))
     assert all(compat.on_whole_space(J) for J in p_whole.jacobian_forms)

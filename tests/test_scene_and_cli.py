@@ -283,7 +283,7 @@ def test_only_the_named_effects_are_built_and_compiled():
     sim = Simulation(load(verify.BENCHMARKS / "biaxial.toml"), comm, log=lambda m: None)
     sim.run()
     names = list(sim.problem.timings.jit_per_form)
-    assert names == ["matrix", "fibre_stretch[warp]", "fibre_stretch[weft]", "fibre_angle[warp,weft]"]
+    assert names == ["matrix + fibre_stretch[warp] + fibre_stretch[weft] + fibre_angle[warp,weft]"]
     assert not any(compat.has_interior_facet_integrals(f)
                    for f in sim.problem.residual_forms + sim.problem.jacobian_forms)
     strip = Simulation(load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml"), comm, log=lambda m: None)
@@ -311,7 +311,7 @@ def test_an_effect_given_with_zero_stiffness_is_never_built(tmp_path):
     assert results["0.0"]["effects"] == plain["effects"] == [
         "matrix", "fibre_stretch[warp]", "fibre_stretch[weft]", "fibre_angle[warp,weft]"]
     assert results["0.0"]["effects_not_built"] == ["energy[3] (fibre_bending)"]
-    assert list(results["0.0"]["timings_s"]["jit_per_form"]) == plain["effects"]
+    assert results["0.0"]["timings_s"]["jit_per_form"].keys() == plain["timings_s"]["jit_per_form"].keys()
     assert results["0.0"]["outputs"]["F1"] == pytest.approx(plain["outputs"]["F1"], rel=1e-12)
     assert results["1e-3"]["effects"] == plain["effects"] + ["fibre_geodesic[warp]", "fibre_geodesic[weft]"]
 

@@ -58,7 +58,7 @@ def test_old_symmetry_edge_loses_the_whole(monkeypatch):
         nu = ufl.FacetNormal(v.ufl_domain())
         kept = [t for t in effect.penalties if t.director is kin.current.n]
         slope = ufl.grad(v) * nu
-        form = c1._consistency(kin.reference.area_ratio * c1.double_force(effect, kin), slope, nu) * ds
+        form = c1._consistency(kin.reference.area_ratio * c1.across(c1.double_force(effect, kin), nu), slope) * ds
         for term in kept:
             form += ip.alpha / ip.h * kin.reference.area_ratio * term.stiffness(nu) * ufl.dot(
                 term.director, ufl.grad(kin.current.x - kin.reference.x) * nu) * ufl.dot(term.director, slope) * ds

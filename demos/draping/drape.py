@@ -104,7 +104,7 @@ def contact_cost(sim, repeat=3):
     the tools' residual and Jacobian forms assembled alone (best of ``repeat``)."""
     from fenics_fibershell import compat, solver
     p = sim.problem
-    first, count = len(p.effects), len(p.tools)
+    first, count = len(p.internal_forms), len(p.tools)
     forms_F, forms_J = p.residual_forms[first:first + count], p.jacobian_forms[first:first + count]
     x = compat.petsc_vector(p.state).copy()
 
