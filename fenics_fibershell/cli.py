@@ -84,7 +84,7 @@ def main(argv=None) -> int:
                      help="only these benchmarks: pure_bending, annulus, cantilever_roll, scordelis_lo (default all)")
     acc.add_argument("--out", default="results/bench-accuracy", help="output directory (replaced whole)")
     acc.set_defaults(run=_bench)
-    co = bench_sub.add_parser("cost", help="one Newton iteration taken apart: kernels per effect and integral "
+    co = bench_sub.add_parser("cost", help="one Newton iteration taken apart: kernels per form and integral "
                                            "type, matrix insertion, residual, linear solve (Koiter P3, full model P2)")
     co.add_argument("--quick", action="store_true", help="4 x 4 cells only")
     co.add_argument("--out", default="results/bench-cost", help="output directory (replaced whole)")
