@@ -189,7 +189,11 @@ class Newton:
         self._options = set_options(prefix, self.option_values)
         self.snes.setFromOptions()
         self.iterative = self.snes.getKSP().getType() != PETSc.KSP.Type.PREONLY
-        self.snes.setFunction(lambda snes, x, b: residual(x), problem.b)
+        def function(snes, x, b):
+            residual(x)
+            if b.handle != problem.b.handle:    # a line search's work vector (bt, cp, l2)
+                problem.b.copy(b)
+        self.snes.setFunction(function, problem.b)
         self.snes.setJacobian(lambda snes, x, A, P: jacobian(x), problem.A)
         self.snes.setConvergenceHistory(reset=True)     # each solve's own |F| history
         self.x = compat.petsc_vector(problem.state).copy()

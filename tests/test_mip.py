@@ -62,6 +62,33 @@ def test_mip_rolls_the_strip_up_in_fewer_iterations_to_the_same_circle():
     assert sum(mip["newton_iterations"]) <= 0.5 * sum(standard["newton_iterations"])
 
 
+def test_a_line_search_sees_the_residual_at_its_trial_points():
+    """PETSc's line searches (bt, cp, l2) evaluate ``F`` at trial points into work
+    vectors of their own, so the residual callback must fill the vector it is
+    handed.  It once filled only the problem's own, SNES read |F| = 0 at every trial
+    point, and with ``bt`` the roll-up "converged" in one iteration per step to a
+    state off equilibrium (clamp moment 54.8 against 62.8, tip_u -14.5) with status
+    ok.  Now the same run with ``bt`` ends at the basic line search's circle."""
+    sim = simulation("cantilever_roll.toml", "standard")
+    p = sim.problem
+    p.compile()
+    newton = solver.Newton(p)
+    x = compat.petsc_vector(p.state).copy()
+    x.array[:] = 1e-3 * np.random.default_rng(5 + comm.rank).standard_normal(x.array.size)
+    compat.ghost_update(x)
+    work = p.b.duplicate()
+    newton.snes.computeFunction(x, work)
+    assert work.norm() > 0
+    work.axpy(-1.0, p.b)
+    assert work.norm() == 0.0
+    newton.close()
+    basic = simulation("cantilever_roll.toml", "mip").run()
+    bt = simulation("cantilever_roll.toml", "mip", **{"solver.options": {"snes_linesearch_type": "bt"}}).run()
+    assert bt["status"] == "ok"
+    for name in ("tip_u", "tip_w", "clamp_moment"):
+        assert abs(bt["outputs"][name] - basic["outputs"][name]) <= 1e-7 * 10.0, name
+
+
 def test_mip_keeps_a_term_that_is_no_function_of_the_strains():
     """The multiplier constraint ``q (Lambda - 1)`` sees the multipliers: its tangent
     stays the standard one, while the matrix and the angle linkage take MIP's."""
