@@ -43,7 +43,7 @@ class DoubleForce:
     ``n`` or ``c_i``, ``T`` a 2x2 tensor, ``scale`` a scalar).  The edge terms
     need ``P`` only through :meth:`across`; contracting ``T`` with the edge
     normal before ``scale`` and ``director`` meet the arguments keeps FFCx's
-    argument factorisation, and so the edge kernels, about three times smaller
+    argument factorisation, and so the edge kernels, two to three times smaller
     than the contraction of the whole tensor (docs/cost.md, change 6).
     """
     director: object
