@@ -48,6 +48,13 @@ PROXIMAL_SECOND_ITERATIONS = 4
 # after this many iterations (LoadStepper._solve_from); a converging MIP step takes
 # at most 9 in every measured case (docs/cost.md).
 MIP_ATTEMPT_ITERATIONS = 10
+# A solve that ran out of iterations with |F| stuck at its round-off floor has
+# converged: |F| at least FLOOR_DROP below its start and no lower over the last
+# FLOOR_ITERATIONS than before them (a free vibration of amplitude 1e-3 reached
+# |F| = 1.7e-11 in two iterations from 6.4e-3 and then wandered there for 23 more
+# without meeting the step test; its time step was cut and the trapezoidal rule's
+# energy drifted by 2.4e-5 instead of 4e-7, tests/test_dynamics.py).
+FLOOR_DROP, FLOOR_ITERATIONS = 1e-6, 5
 
 # Force-driven tools: the relative misfit of their force that ends the secant
 # iteration on their positions, and the most secant steps per load step.
@@ -326,8 +333,15 @@ class Newton:
         # the linear solves: SNES time less the assembly done in its callbacks
         p.timings.solve += time.perf_counter() - start - (p.timings.assembly - assembly_before)
         reason, its = self.snes.getConvergedReason(), self.snes.getIterationNumber()
-        ok = reason > 0 and np.isfinite(self.snes.getFunctionNorm())
+        ok = (reason > 0 or reason == PETSc.SNES.ConvergedReason.DIVERGED_MAX_IT and self._at_floor()) \
+            and np.isfinite(self.snes.getFunctionNorm())
         return ok, its, self.snes.getLinearSolveIterations()
+
+    def _at_floor(self) -> bool:
+        """Whether this solve's |F| stopped at its round-off floor (:data:`FLOOR_DROP`)."""
+        history = list(self.snes.getConvergenceHistory()[0])
+        before, tail = history[:-FLOOR_ITERATIONS], history[-FLOOR_ITERATIONS:]
+        return bool(before and max(tail) <= FLOOR_DROP * history[0] and min(tail) >= min(before))
 
 
 class LoadStepper(Newton):

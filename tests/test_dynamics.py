@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import compat, dynamics, modes
+from fenics_fibershell import compat, dynamics, modes, solver
 from fenics_fibershell.scene import SceneError
 from fenics_fibershell.simulation import Simulation
 from scenes import demo_module, variant
@@ -204,6 +204,21 @@ def test_trapezoidal_rule_has_no_dissipation():
         assert abs(dynamics.GeneralizedAlpha(rho_inf).spectral_radius(1e6) - rho_inf) < 1e-3
     _, _, _, energies = first_mode_vibration(8, 20, 1.0)
     assert abs(energies["total"][-1] / energies["total"][0] - 1) < 1e-6
+
+
+@pytest.mark.parametrize("history, floor", [
+    # the free vibration's solve: 6.4e-3, 2.7e-8, then about 1.8e-11 for 23 iterations
+    ([6.38e-3, 2.66e-8, 1.74e-11] + [1.77e-11, 1.44e-11, 1.73e-11, 1.88e-11] * 5 + [1.66e-11, 1.88e-11], True),
+    ([1e-2 * 0.5 ** k for k in range(26)], False),                 # converging linearly: not stuck
+    ([1e-2, 1e-3] + [5e-4] * 24, False),                           # stuck, but far above any floor
+    ([1e-2 * 1.5 ** k for k in range(26)], False),                 # diverging
+])
+def test_a_solve_that_stopped_at_its_round_off_floor_has_converged(history, floor):
+    """``Newton._at_floor``: out of iterations with |F| 1e6 below its start and no
+    lower over the last iterations than before them (solver.FLOOR_DROP)."""
+    class Stub:
+        snes = type("S", (), {"getConvergenceHistory": lambda self: (np.array(history), None)})()
+    assert solver.Newton._at_floor(Stub()) is floor
 
 
 def large_vibration(scheme, steps_per_period, periods):
