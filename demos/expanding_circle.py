@@ -26,8 +26,10 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import compat, geometry, postprocess
-from fenics_fibershell.kinematics import Kinematics
+from fenics_fibershell import compat
+from fenics_fibershell.discretisation import geometry
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.theory.kinematics import Kinematics
 
 comm = MPI.COMM_WORLD
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0].lstrip("# "))

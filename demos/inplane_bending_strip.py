@@ -21,9 +21,9 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from fenics_fibershell import postprocess
-from fenics_fibershell.scene import load
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.run.scene import load
+from fenics_fibershell.run.simulation import Simulation
 
 comm = MPI.COMM_WORLD
 HERE = Path(__file__).resolve().parent
@@ -58,7 +58,7 @@ for beta in [float(b) for b in args.betas.split(",")]:
 M_large = 0.3 * (2 * mu * W ** 3 / 12 + beta_g * W) / (W * Lx)      # end rotation of about 0.3 rad
 sim = Simulation(scene_with(M=M_large), comm, log=log)
 large = sim.run()
-shape = postprocess.evaluate(sim.mesh, {"x": sim.kin.current.x})  # current positions at points
+shape = postprocess.evaluate(sim.model.mesh, {"x": sim.model.kin.current.x})  # current positions at points
 
 # ## Output
 with postprocess.atomic_directory(args.out, comm) as out:

@@ -11,7 +11,7 @@ from mpi4py import MPI
 
 
 def _info(_args) -> int:
-    from . import __version__, compat
+    from fenics_fibershell import __version__, compat
     print(f"fenics_fibershell {__version__}")
     for name, version in compat.library_versions().items():
         print(f"  {name:10s} {version}")
@@ -19,8 +19,8 @@ def _info(_args) -> int:
 
 
 def _run(args) -> int:
-    from .scene import parse_overrides
-    from .simulation import run_scene
+    from fenics_fibershell.run.scene import parse_overrides
+    from fenics_fibershell.run.simulation import run_scene
     result = run_scene(args.scene, args.out, overrides=parse_overrides(args.set))
     if MPI.COMM_WORLD.rank == 0:
         print(f"wrote {args.out}/result.json ({result['status']})")
@@ -28,7 +28,7 @@ def _run(args) -> int:
 
 
 def _verify(args) -> int:
-    from .verify import run_all
+    from fenics_fibershell.studies.verify import run_all
     return 0 if run_all(json_path=args.json, only=args.case) else 1
 
 
@@ -38,7 +38,7 @@ def _bench(args) -> int:
               "(under mpirun where a configuration asks for ranks); start it without mpirun", file=sys.stderr)
         return 2
     if args.study == "accuracy":
-        from .bench import BENCHMARKS, accuracy
+        from fenics_fibershell.studies.bench import BENCHMARKS, accuracy
         unknown = sorted(set(args.benchmarks or ()) - {b.name for b in BENCHMARKS})
         if unknown:
             print(f"fibershell: error: unknown benchmark(s) {', '.join(unknown)}; known: "
@@ -47,19 +47,19 @@ def _bench(args) -> int:
         doc = accuracy(args.out, quick=args.quick, benchmarks=args.benchmarks)
         print(f"wrote {args.out}/accuracy.json, summary.md and 3 plots ({doc['wall_s']:.0f} s)")
     elif args.study == "cost":
-        from .cost import study
+        from fenics_fibershell.studies.cost import study
         doc = study(args.out, quick=args.quick)
         print(f"wrote {args.out}/cost.json and summary.md ({doc['wall_s']:.0f} s)")
     else:
-        from .scaling import scale
+        from fenics_fibershell.studies.scaling import scale
         doc = scale(args.out, quick=args.quick, cells=args.cells)
         print(f"wrote {args.out}/scale.json, scale.png and summary.md ({doc['wall_s']:.0f} s)")
     return 0
 
 
 def main(argv=None) -> int:
-    from . import compat
-    from .scene import SceneError
+    from fenics_fibershell import compat
+    from fenics_fibershell.run.scene import SceneError
     compat.initialise()
     parser = argparse.ArgumentParser(prog="fibershell", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)

@@ -354,7 +354,7 @@ def _warnings_only(record) -> bool:
 
 def initialise() -> None:
     """Start-up settings of the stack; idempotent, called by every entry point
-    (the CLI, :class:`~fenics_fibershell.simulation.Simulation`, the tests).
+    (the CLI, :class:`~fenics_fibershell.run.simulation.Simulation`, the tests).
 
     * FFCx 0.5 builds every kernel with cffi verbose=True, and setuptools'
       distutils then logs the gcc command lines at INFO on the root logger

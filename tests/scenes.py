@@ -2,13 +2,13 @@
 scripts imported as modules."""
 import importlib.util
 
-from fenics_fibershell import verify
-from fenics_fibershell.scene import load
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import load
 
 
 def variant(name, overrides=None):
     """``demos/benchmarks/<name>`` (or a path relative to it) loaded with
-    ``overrides`` (dotted keys, see :func:`fenics_fibershell.scene.load`)."""
+    ``overrides`` (dotted keys, see :func:`fenics_fibershell.run.scene.load`)."""
     return load(verify.BENCHMARKS / name, overrides)
 
 

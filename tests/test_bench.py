@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from fenics_fibershell import bench
+from fenics_fibershell.studies import bench
 
 pytestmark = pytest.mark.serial
 

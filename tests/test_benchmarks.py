@@ -5,9 +5,9 @@ import math
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import verify
-from fenics_fibershell.scene import load, read
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import load, read
+from fenics_fibershell.run.simulation import Simulation
 from scenes import variant as scene_variant
 
 comm = MPI.COMM_WORLD
@@ -42,7 +42,7 @@ def centre_deflection(sim):
     """u_3 at the plate centre (a mesh vertex), from the owning rank."""
     import numpy as np
     from fenics_fibershell import compat
-    u = sim.problem.displacement()
+    u = sim.model.problem.displacement()
     xi = compat.dof_coordinates(u)
     at_centre = np.isclose(xi[:, 0], 0.5) & np.isclose(xi[:, 1], 0.5)
     local = u.x.array.reshape(-1, 3)[: len(xi)][at_centre, 2]

@@ -1,4 +1,4 @@
-"""Contact with rigid tools (fenics_fibershell.contact): the signed distances,
+"""Contact with rigid tools (fenics_fibershell.discretisation.contact): the signed distances,
 the force balance of a sheet pressed onto a plane, the penetration against the
 penalty, and a cantilever strip onto a stop (docs/contact.md derives the references)."""
 import math
@@ -8,9 +8,11 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import contact
-from fenics_fibershell.scene import SceneError, from_dict
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.discretisation import contact
+from fenics_fibershell.run.scene import SceneError, from_dict
+from fenics_fibershell.run import fields
+from fenics_fibershell.run.model import Model
+from fenics_fibershell.run.simulation import Simulation
 
 
 def test_signed_distances_and_normals():
@@ -74,7 +76,7 @@ def test_pressed_sheet_force_balance_and_penetration_against_the_penalty():
         floor = result["tools"]["floor"]
         assert abs(floor["force"][2] / p - 1) < 1e-8 and abs(floor["force"][0]) < 1e-8 * p
         assert abs(floor["area"] - 1) < 1e-8
-        pressure = sim.contact_fields()[0].x.array
+        pressure = fields.contact_fields(sim.model)[0].x.array
         assert np.max(np.abs(pressure / p - 1)) < 1e-8
         assert abs(floor["max_penetration"] / (p / penalty) - 1) < 1e-8
         depths.append(floor["max_penetration"])
@@ -124,10 +126,10 @@ def test_cantilever_onto_a_stop():
 def test_no_tools_no_contact_form():
     """A scene without tools builds no contact form (and so compiles none)."""
     sim = Simulation(pressed_sheet(0.0, 1e3, tools=[]), log=lambda m: None)
-    assert sim.problem.tools == [] and sim.outputs.tool_forms == {}
-    sim.problem.compile()
-    assert not [name for name in sim.problem.timings.jit_per_form if "contact" in name]
-    with_tool = Simulation(pressed_sheet(1.0, 1e3), log=lambda m: None).problem
+    assert sim.model.problem.tools == [] and sim.model.outputs.tool_forms == {}
+    sim.model.problem.compile()
+    assert not [name for name in sim.model.problem.timings.jit_per_form if "contact" in name]
+    with_tool = Model(pressed_sheet(1.0, 1e3), log=lambda m: None).problem
     with_tool.compile()
     assert "contact[floor]" in with_tool.timings.jit_per_form
 
@@ -159,8 +161,8 @@ def test_run_writes_the_tool_outputs(tmp_path):
     """`run_scene` with a tool: result.json holds its report, fields/contact.pvd its pressure and gap."""
     import json
 
-    from fenics_fibershell.scene import toml_value
-    from fenics_fibershell.simulation import run_scene
+    from fenics_fibershell.run.scene import toml_value
+    from fenics_fibershell.run.simulation import run_scene
     from pathlib import Path
     tmp_path = Path(MPI.COMM_WORLD.bcast(str(tmp_path), root=0))      # one directory for every rank
     scene = tmp_path / "pressed.toml"
@@ -248,7 +250,7 @@ def test_friction_needs_mu_N_to_slide():
                                                       "value": [f"{force}*t", 0, 0]}), log=lambda m: None)
         from fenics_fibershell import compat
         result = sim.run()
-        return result, float(np.max(np.abs(compat.petsc_vector(sim.problem.state).array)))
+        return result, float(np.max(np.abs(compat.petsc_vector(sim.model.problem.state).array)))
     held, creep = pulled(0.5 * mu)
     delta = held["tools"]["floor"]["slip_regularisation"]
     assert held["status"] == "ok" and creep < 10 * delta
@@ -275,5 +277,5 @@ def test_a_force_driven_holder_presses_with_its_force():
     for name in ("floor", "holder"):
         assert abs(result["tools"][name]["force_along_direction"] / 2 - 1) < 1e-8
         assert abs(result["tools"][name]["max_penetration"] / (2 / 1e4) - 1) < 1e-6
-    holder = sim.problem.tools[1].drive
+    holder = sim.model.problem.tools[1].drive
     assert abs(float(holder.shift.value) - 2e-4) < 1e-10        # down by the two extra penetrations

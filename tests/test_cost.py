@@ -6,7 +6,9 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import compat, cost, geometry
+from fenics_fibershell import compat
+from fenics_fibershell.studies import cost
+from fenics_fibershell.discretisation import geometry
 
 pytestmark = pytest.mark.serial
 

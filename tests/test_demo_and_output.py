@@ -10,8 +10,8 @@ from pathlib import Path
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import postprocess
-from fenics_fibershell.bench import MPIRUN, fresh_mpi_env
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.studies.timing import MPIRUN, fresh_mpi_env
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import compat, dynamics, modes, solver
-from fenics_fibershell.scene import SceneError
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell import compat
+from fenics_fibershell.solvers import dynamics, modes, solver
+from fenics_fibershell.run.scene import SceneError
+from fenics_fibershell.run.simulation import Simulation
 from scenes import demo_module, variant
 
 comm = MPI.COMM_WORLD
@@ -72,8 +73,8 @@ def test_inplane_bending_frequency_of_the_fibre_strip(beta_g):
     """The flagship strip (in-plane, fibres along it): its first frequency against
     the beam with EI = 2 mu W^3/12 + beta_g W and mass rho0 W per length, the
     dynamic twin of the demo's static check (measured: see docs/dynamics.md)."""
-    from fenics_fibershell.scene import load
-    from fenics_fibershell.verify import BENCHMARKS
+    from fenics_fibershell.run.scene import load
+    from fenics_fibershell.studies.verify import BENCHMARKS
     scene = load(BENCHMARKS.parent / "inplane_bending_strip.toml",
                  {"parameters.beta_g": beta_g, "modes": {"count": 1, "about": "reference", "rho0": 1.0}})
     mu, W, Lx = (scene["parameters"][k] for k in ("mu", "W", "Lx"))
@@ -126,8 +127,8 @@ def first_mode_vibration(cells, periods_steps, rho_inf, periods=3, amplitude=1e-
     energy-conserving scheme); returns (times, tips, modal period, energies)."""
     scene = variant("cantilever_roll.toml", {"geometry.cells": [cells, 1], "boundary[1].M": 0.0})
     sim = Simulation(scene, comm, **quiet)
-    p = sim.problem
-    compiled = p.compile(extra=[("mass", compat.expand(modes.mass_form(p, sim.value(1.0))))])
+    p = sim.model.problem
+    compiled = p.compile(extra=[("mass", compat.expand(modes.mass_form(p, sim.model.value(1.0))))])
     mass = modes.MassMatrix(p, compiled["mass"])
     found = modes.vibration_modes(p, mass, count=1)
     period = 2 * math.pi / found.omega[0]

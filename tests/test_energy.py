@@ -5,8 +5,10 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import c1, energy, geometry, postprocess
-from fenics_fibershell.kinematics import MEASURES, MODES, Kinematics
+from fenics_fibershell.discretisation import c1, geometry
+from fenics_fibershell.theory import energy
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.theory.kinematics import MEASURES, MODES, Kinematics
 
 comm = MPI.COMM_WORLD
 

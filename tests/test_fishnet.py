@@ -1,10 +1,10 @@
-"""The pin-jointed net on a sphere (fenics_fibershell.fishnet), the draping
+"""The pin-jointed net on a sphere (fenics_fibershell.studies.fishnet), the draping
 demo's independent check: its construction, and the shear against Hazzidakis'
 formula (the shear at a node = the solid angle of the net between it and the pole)."""
 import numpy as np
 import pytest
 
-from fenics_fibershell import fishnet
+from fenics_fibershell.studies import fishnet
 
 
 @pytest.fixture(scope="module")

@@ -8,9 +8,10 @@ and the spurious multiplier modes.  Figures in docs/hard-cases.md.
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import stability, verify
-from fenics_fibershell.scene import load
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.solvers import stability
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import load
+from fenics_fibershell.run.simulation import Simulation
 from scenes import variant
 
 comm = MPI.COMM_WORLD
@@ -22,8 +23,8 @@ def bias_inf_sup(cells, multiplier):
     """Inf-sup data of the bias extension (no in-plane bending) at the reference state."""
     sim = Simulation(load(BIAS, {"geometry.cells": [cells, 2 * cells], "energy[3].beta": 0.0,
                                  "energy[2].multiplier": multiplier}), comm, **quiet)
-    sim.problem.compile()
-    return stability.inf_sup(sim.problem, comm)
+    sim.model.problem.compile()
+    return stability.inf_sup(sim.model.problem, comm)
 
 
 def test_continuous_multipliers_have_no_spurious_mode_and_beta_falls_like_h():
@@ -55,8 +56,8 @@ def test_fibres_held_at_both_ends_carry_an_undetermined_tension():
         scene = variant("picture_frame.toml", {"energy[1]": {"term": "inextensible", "fibres": ["warp", "weft"],
                                                              "multiplier": multiplier}})
         sim = Simulation(scene, comm, **quiet)
-        sim.problem.compile()
-        assert stability.inf_sup(sim.problem, comm).spurious == modes, multiplier
+        sim.model.problem.compile()
+        assert stability.inf_sup(sim.model.problem, comm).spurious == modes, multiplier
 
 
 @pytest.mark.parametrize("augmentation, rtol", [("auto", 1e-10), (0.0, 1e-13), (2e4, 1e-10)])
@@ -89,7 +90,7 @@ def test_picture_frame_with_inextensible_fibres_is_exact():
 
 def test_auto_augmentation_needs_a_modulus_to_scale_from(tmp_path):
     """Only the constraint (no other in-plane term): a clear error naming the key."""
-    from fenics_fibershell.scene import SceneError
+    from fenics_fibershell.run.scene import SceneError
     scene = variant("inextensible.toml", {"energy[0].mu": 0.0, "energy[2].eps_a": 0.0})
     with pytest.raises(SceneError, match=r"energy\[1\]\.augmentation"):
         Simulation(scene, comm, **quiet)
@@ -102,10 +103,12 @@ def test_effects_without_multipliers_assemble_on_the_displacement_the_same_tange
     equal those of the same effects on the whole mixed space, serially (through the
     CSR staging) and on 2 ranks (PETSc's insertion)."""
     import numpy as np
-    from fenics_fibershell import compat, problem, solver
+    from fenics_fibershell import compat
+    from fenics_fibershell.discretisation import problem
+    from fenics_fibershell.solvers import solver
 
     def assembled(sim):
-        p = sim.problem
+        p = sim.model.problem
         p.compile()
         rng = np.random.default_rng(0)
         x = compat.petsc_vector(p.state)
@@ -142,7 +145,7 @@ def test_second_proximal_solve_keeps_its_first_tangent(monkeypatch):
     cells the same as with a new tangent in every iteration to 1e-8 (both stop at
     the same residual, not at the same point).  After it the options are back."""
     from petsc4py import PETSc
-    from fenics_fibershell import solver
+    from fenics_fibershell.solvers import solver
     scene = {"geometry.cells": [4, 8], "solver.steps": 4}
     counts = {"tangents": 0, "iterations": 0, "limits": set(), "after": set()}
     assemble, newton, proximal = solver.assemble_jacobian, solver.Newton._newton, solver.Newton._proximal_newton

@@ -6,9 +6,10 @@ import pytest
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from fenics_fibershell import solver, verify
-from fenics_fibershell.scene import SceneError
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.solvers import solver
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import SceneError
+from fenics_fibershell.run.simulation import Simulation
 from scenes import variant
 
 comm = MPI.COMM_WORLD
@@ -21,7 +22,7 @@ def tangent_asymmetry(interior_penalty) -> float:
     sim = Simulation(variant("scordelis_lo.toml", {"discretisation.degree": 3, "geometry.cells": [4, 4],
                                                    "discretisation.interior_penalty": interior_penalty}),
                      comm, **quiet)
-    p = sim.problem
+    p = sim.model.problem
     p.compile()
     solver.assemble_jacobian(p)
     transposed = p.A.transpose(PETSc.Mat())
@@ -72,12 +73,13 @@ def test_the_penalty_length_is_the_cell_height_normal_to_the_edge():
     and over the interior edges ``int h_E ds`` = 63 x 0.15625 (the cross edges,
     height 0.15625 on both sides) + 64 x 2|K| (each diagonal) = 127 x 0.15625."""
     import ufl
-    from fenics_fibershell import c1, compat
+    from fenics_fibershell.discretisation import c1
+    from fenics_fibershell import compat
     sim = Simulation(variant("cantilever_roll.toml", {"geometry.cells": [64, 1]}), comm, **quiet)
-    mesh, tags = sim.mesh, sim.facet_tags
+    mesh, tags = sim.model.mesh, sim.model.facet_tags
     h = c1.cell_height(mesh)
     ds = ufl.Measure("ds", domain=mesh, subdomain_data=tags)
-    edges = {name: compat.assemble_scalar(h * ds(tag)) for name, tag in sim.edges.items()}
+    edges = {name: compat.assemble_scalar(h * ds(tag)) for name, tag in sim.model.edges.items()}
     assert abs(edges["bottom"] - 10.0) < 1e-12 and abs(edges["top"] - 10.0) < 1e-12
     assert abs(edges["left"] - 0.15625) < 1e-14 and abs(edges["right"] - 0.15625) < 1e-14
     interior = compat.assemble_scalar(c1.edge_length(h) * ufl.dS(domain=mesh))

@@ -4,7 +4,8 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import compat, geometry, jit
+from fenics_fibershell import compat
+from fenics_fibershell.discretisation import geometry, jit
 
 comm = MPI.COMM_WORLD
 

@@ -8,8 +8,10 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import geometry, kinematics, postprocess
-from fenics_fibershell.kinematics import Kinematics
+from fenics_fibershell.discretisation import geometry
+from fenics_fibershell.theory import kinematics
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.theory.kinematics import Kinematics
 
 comm = MPI.COMM_WORLD
 

@@ -12,8 +12,10 @@ import pytest
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import compat, geometry, postprocess
-from fenics_fibershell.kinematics import Kinematics
+from fenics_fibershell import compat
+from fenics_fibershell.discretisation import geometry
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.theory.kinematics import Kinematics
 
 comm = MPI.COMM_WORLD
 LAM = 1.3  # homogeneous stretch F = lam I

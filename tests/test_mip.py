@@ -1,14 +1,16 @@
 """Newton with the strains held at the quadrature points (``solver.newton = "mip"``,
-``fenics_fibershell/mip.py``): where the strains follow the state its tangent is the
+``fenics_fibershell/solvers/mip.py``): where the strains follow the state its tangent is the
 exact one, it converges to the standard solution, and it needs fewer iterations on
 the roll-up, serially and on 2 ranks."""
 import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import compat, solver, verify
-from fenics_fibershell.scene import load
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell import compat
+from fenics_fibershell.solvers import solver
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import load
+from fenics_fibershell.run.simulation import Simulation
 
 comm = MPI.COMM_WORLD
 
@@ -19,7 +21,7 @@ def simulation(scene, newton, **overrides):
 
 def tangent_at_random_state(scene, newton):
     sim = simulation(scene, newton)
-    p = sim.problem
+    p = sim.model.problem
     p.compile()
     x = compat.petsc_vector(p.state).copy()
     x.array[:] = 0.05 * np.random.default_rng(3 + comm.rank).standard_normal(x.array.size)
@@ -72,7 +74,7 @@ def test_a_line_search_sees_the_residual_at_its_trial_points():
     state off equilibrium (clamp moment 54.8 against 62.8, tip_u -14.5) with status
     ok.  Now the same run with ``bt`` ends at the basic line search's circle."""
     sim = simulation("cantilever_roll.toml", "standard")
-    p = sim.problem
+    p = sim.model.problem
     p.compile()
     newton = solver.Newton(p)
     x = compat.petsc_vector(p.state).copy()
@@ -95,7 +97,7 @@ def test_mip_keeps_a_term_that_is_no_function_of_the_strains():
     """The multiplier constraint ``q (Lambda - 1)`` sees the multipliers: its tangent
     stays the standard one, while the matrix and the angle linkage take MIP's."""
     sim = simulation("inextensible.toml", "mip")
-    p = sim.problem
+    p = sim.model.problem
     kept = [e.name for e in p.effects if p.strain_points.uses(e) is None]
     assert kept and all(name.startswith("inextensible") for name in kept)
     assert len(kept) < len(p.effects)

@@ -3,7 +3,8 @@ facets (run in both phases of ``make test``: serial and 2 ranks)."""
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import compat, geometry
+from fenics_fibershell import compat
+from fenics_fibershell.discretisation import geometry
 
 comm = MPI.COMM_WORLD
 

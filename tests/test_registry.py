@@ -8,9 +8,11 @@ from pathlib import Path
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import energy, verify
-from fenics_fibershell.scene import SceneError, load
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.theory import energy
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import SceneError, load
+from fenics_fibershell.run.model import Model
+from fenics_fibershell.run.simulation import Simulation
 
 comm = MPI.COMM_WORLD
 DOCS = Path(__file__).resolve().parent.parent / "docs" / "scenes.md"
@@ -86,7 +88,7 @@ def test_families_at_angles_given_by_parameter_expressions_share_one_kernel():
     def stretch_signatures(weft):
         scene = load(verify.BENCHMARKS / "picture_frame.toml", {
             "parameters.a": 30.0, "fibres": [{"name": "warp", "angle": "a"}, {"name": "weft", "angle": weft}]})
-        p = Simulation(scene, comm, log=lambda m: None).problem
+        p = Model(scene, comm, log=lambda m: None).problem
         return [p.effect_residual(e).signature() for e in p.effects if e.name.startswith("fibre_stretch")]
     warp, weft = stretch_signatures("a + 90")
     assert warp == weft
@@ -95,10 +97,10 @@ def test_families_at_angles_given_by_parameter_expressions_share_one_kernel():
 
 
 def test_terms_are_dispatched_only_through_their_declarations():
-    """No term is spelled out in the scene or the simulation: their declarations
-    are the only schema and the only dispatch."""
-    package = Path(energy.__file__).parent
-    for module in ("simulation.py", "scene.py"):
+    """No term is spelled out in the scene, the model or the simulation: their
+    declarations are the only schema and the only dispatch."""
+    package = Path(energy.__file__).parents[1] / "run"
+    for module in ("model.py", "simulation.py", "scene.py"):
         source = (package / module).read_text()
         for name in energy.TERMS:
             assert f'== "{name}"' not in source and f'"{name}": ' not in source, (module, name)

@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from fenics_fibershell import scaling
+from fenics_fibershell.studies import scaling
 
 pytestmark = pytest.mark.serial
 

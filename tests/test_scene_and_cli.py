@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import verify
+from fenics_fibershell.studies import verify
 from fenics_fibershell.cli import main
-from fenics_fibershell.scene import SceneError, load
+from fenics_fibershell.run.scene import SceneError, load
 
 comm = MPI.COMM_WORLD
 BIAXIAL = (verify.BENCHMARKS / "biaxial.toml").read_text()
@@ -123,7 +123,7 @@ def test_mesh_file_missing_or_empty(tmp_path, content, message):
 
 def test_mesh_file_unreadable_is_a_scene_error_on_every_rank(tmp_path):
     """A file gmsh cannot read fails on rank 0; every rank raises the same error."""
-    from fenics_fibershell.simulation import Simulation
+    from fenics_fibershell.run.simulation import Simulation
     folder = shared_dir(tmp_path)
     if comm.rank == 0:
         (folder / "sheet.msh").write_text("not a mesh\n")
@@ -152,7 +152,7 @@ def test_mesh_file_read_and_run(tmp_path):
         gmsh.model.mesh.generate(2)
         gmsh.write(str(folder / "sheet.msh"))
         gmsh.finalize()
-    from fenics_fibershell.simulation import Simulation
+    from fenics_fibershell.run.simulation import Simulation
     scene = load(write(tmp_path, MSH_SCENE))
     result = Simulation(scene, comm, log=lambda m: None).run()
     F1 = verify.biaxial_reference(scene, 1.0)["F1"]
@@ -167,14 +167,14 @@ def test_missing_scene_file(tmp_path):
 def test_empty_gmsh_mesh_and_unmatched_edge_names(tmp_path):
     text = BIAXIAL.replace('mesh = "rectangle"\ncorners = [[0.0, 0.0], [2.0, 1.0]]\ncells = [4, 2]',
                            'mesh = "gmsh:annulus"\noptions = { h = 0.5 }\nedges = ["left", "right", "bottom", "top"]')
-    from fenics_fibershell.simulation import Simulation
+    from fenics_fibershell.run.simulation import Simulation
     with pytest.raises(SceneError, match="geometry.edges: the mesh has no edge"):
         Simulation(load(write(tmp_path, text)), comm)
 
 
 def test_reaction_output_needs_a_prescribed_component(tmp_path):
     text = BIAXIAL.replace('name = "F2"\nedge = "top"\ncomponent = "y"', 'name = "F2"\nedge = "top"\ncomponent = "x"')
-    from fenics_fibershell.simulation import Simulation
+    from fenics_fibershell.run.simulation import Simulation
     with pytest.raises(SceneError, match=r"output.reaction\[1\]: component x of edge 'top' is not prescribed"):
         Simulation(load(write(tmp_path, text)), comm)
 
@@ -182,7 +182,7 @@ def test_reaction_output_needs_a_prescribed_component(tmp_path):
 def test_jit_times_split_into_cold_and_warm(tmp_path):
     """A load whose expression holds a literal never compiled before is a cache
     miss (cold); the second run of the same scene loads everything (warm)."""
-    from fenics_fibershell.simulation import Simulation
+    from fenics_fibershell.run.simulation import Simulation
     import time
     literal = comm.bcast(f"{time.time() % 1e4:.6f}", root=0)
     text = BIAXIAL + f'\n[[boundary]]\nedge = "top"\ntype = "traction"\nvalue = [0.0, "1e-12 * t * {literal}", 0.0]\n'
@@ -260,7 +260,7 @@ def test_cli_solver_failure_exits_1_and_keeps_last_state(tmp_path):
 @pytest.mark.serial
 def test_verify_under_mpi_matches_serial(tmp_path):
     """`mpirun -n 2 fibershell verify` passes every case and reproduces the serial outputs to 1e-8."""
-    from fenics_fibershell.bench import MPIRUN, fresh_mpi_env
+    from fenics_fibershell.studies.timing import MPIRUN, fresh_mpi_env
     files = {}
     for label, prefix in (("serial", []), ("mpi", [*MPIRUN, "2"])):
         files[label] = tmp_path / f"{label}.json"
@@ -279,14 +279,15 @@ def test_only_the_named_effects_are_built_and_compiled():
     """A membrane scene builds no bending forms and no edge (C0-IP) integrals at
     all; naming in-plane bending adds exactly its own form pair."""
     from fenics_fibershell import compat
-    from fenics_fibershell.simulation import Simulation
+    from fenics_fibershell.run.model import Model
+    from fenics_fibershell.run.simulation import Simulation
     sim = Simulation(load(verify.BENCHMARKS / "biaxial.toml"), comm, log=lambda m: None)
     sim.run()
-    names = list(sim.problem.timings.jit_per_form)
+    names = list(sim.model.problem.timings.jit_per_form)
     assert names == ["matrix + fibre_stretch[warp] + fibre_stretch[weft] + fibre_angle[warp,weft]"]
     assert not any(compat.has_interior_facet_integrals(f)
-                   for f in sim.problem.residual_forms + sim.problem.jacobian_forms)
-    strip = Simulation(load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml"), comm, log=lambda m: None)
+                   for f in sim.model.problem.residual_forms + sim.model.problem.jacobian_forms)
+    strip = Model(load(verify.BENCHMARKS.parent / "inplane_bending_strip.toml"), comm, log=lambda m: None)
     strip.problem.compile(extra=strip.outputs.jit_forms())
     assert list(strip.problem.timings.jit_per_form) == ["matrix", "fibre_geodesic[warp]", "loads",
                                                          "reaction moment left"]
@@ -300,7 +301,7 @@ GEODESIC = '\n[[energy]]\nterm = "fibre_bending"\nfibres = ["warp", "weft"]\nmod
 def test_an_effect_given_with_zero_stiffness_is_never_built(tmp_path):
     """In-plane bending with beta_g = 0 builds the same forms as leaving it out
     (and the same result); with beta_g = 1e-3 its two families are built."""
-    from fenics_fibershell.simulation import Simulation
+    from fenics_fibershell.run.simulation import Simulation
     base = (verify.BENCHMARKS / "biaxial.toml").read_text()
     results = {}
     for beta in ("0.0", "1e-3"):
@@ -317,8 +318,8 @@ def test_an_effect_given_with_zero_stiffness_is_never_built(tmp_path):
 
 
 def test_a_scene_whose_every_term_has_zero_stiffness_is_refused(tmp_path):
-    from fenics_fibershell.scene import SceneError
-    from fenics_fibershell.simulation import Simulation
+    from fenics_fibershell.run.scene import SceneError
+    from fenics_fibershell.run.simulation import Simulation
     path = tmp_path / f"{comm.rank}-zero.toml"
     text = (verify.BENCHMARKS / "biaxial.toml").read_text()
     for old in ("mu = 1.0", "eps_L = 10.0", "eps_a = 2.0"):
@@ -332,7 +333,7 @@ def test_a_scene_whose_every_term_has_zero_stiffness_is_refused(tmp_path):
 def test_iterative_linear_solver_gives_the_direct_result(tmp_path):
     """GMRES + additive Schwarz reproduces the MUMPS run of the Scordelis-Lo roof
     (to 1e-7 of the deflection), here and under mpirun -n 2 (the MPI phase)."""
-    from fenics_fibershell.simulation import Simulation
+    from fenics_fibershell.run.simulation import Simulation
     from scenes import variant
     results = {}
     for solver in ("direct", "iterative"):
@@ -357,7 +358,7 @@ def test_verify_reports_a_case_whose_first_step_fails():
 def test_overrides_and_set_are_validated_like_the_file(tmp_path):
     """load(path, overrides) and `fibershell run --set` change values before
     validation; a bad override is a scene error naming the key."""
-    from fenics_fibershell.scene import from_dict, parse_overrides, read, toml_value
+    from fenics_fibershell.run.scene import from_dict, parse_overrides, read, toml_value
     path = verify.BENCHMARKS / "biaxial.toml"
     scene = load(path, {"geometry.cells": [6, 3], "boundary[1].components.x": "0.1 * t",
                         "output.point[0]": {"name": "w", "point": [1.0, 0.5], "component": "z"}})

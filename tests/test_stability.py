@@ -1,4 +1,4 @@
-"""The stability check of converged states (fenics_fibershell.stability).
+"""The stability check of converged states (fenics_fibershell.solvers.stability).
 
 A compressed Koiter strip held on its straight branch: the number of negative
 eigenvalues of the tangent must count the Euler modes below the applied
@@ -12,9 +12,9 @@ import math
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell import verify
-from fenics_fibershell.scene import load
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import load
+from fenics_fibershell.run.simulation import Simulation
 from scenes import variant
 
 comm = MPI.COMM_WORLD

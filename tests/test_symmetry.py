@@ -16,8 +16,10 @@ import math
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import c1, kinematics, verify
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.discretisation import c1
+from fenics_fibershell.theory import kinematics
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.simulation import Simulation
 from scenes import variant
 
 comm = MPI.COMM_WORLD

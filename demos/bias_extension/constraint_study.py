@@ -24,9 +24,11 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from fenics_fibershell import postprocess, stability, verify
-from fenics_fibershell.scene import load
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.solvers import stability
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import load
+from fenics_fibershell.run.simulation import Simulation
 
 comm = MPI.COMM_WORLD
 HERE = Path(__file__).resolve().parent
@@ -41,8 +43,8 @@ AUGMENTATIONS = (0.0, 1.0, 100.0, 1e4)        # r; eps_a = 1e-2, so r / eps_a = 
 # ## 1. Inf-sup constant and spurious modes at the reference state
 def inf_sup(scene):
     sim = Simulation(scene, comm, log=lambda m: None)
-    sim.problem.compile()
-    row = stability.inf_sup(sim.problem, comm).as_dict()
+    sim.model.problem.compile()
+    row = stability.inf_sup(sim.model.problem, comm).as_dict()
     row.pop("seconds")                          # run-dependent: the JSON is compared across rank counts
     return row
 

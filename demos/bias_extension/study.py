@@ -28,9 +28,9 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import postprocess
-from fenics_fibershell.scene import load, read
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.run.scene import load, read
+from fenics_fibershell.run.simulation import Simulation
 
 comm = MPI.COMM_WORLD
 HERE = Path(__file__).resolve().parent
@@ -65,10 +65,10 @@ def zones(xi, margin=MARGIN):
 def samples(sim, lattice=8, stretch=False):
     """Reference points, current positions and shear angle (degrees), all ranks;
     with ``stretch`` also ``|Lambda_i - 1|`` of both families, shape ``(m, 2)``."""
-    fields = {"gamma": sim.kin.shear_angle(0, 1), "x": sim.kin.current.x}
+    fields = {"gamma": sim.model.kin.shear_angle(0, 1), "x": sim.model.kin.current.x}
     if stretch:
-        fields["g"] = ufl.as_vector([abs(f.Lambda - 1) for f in sim.kin.fibres])
-    xi, v = postprocess.evaluate(sim.mesh, fields, points=postprocess.triangle_lattice(lattice))
+        fields["g"] = ufl.as_vector([abs(f.Lambda - 1) for f in sim.model.kin.fibres])
+    xi, v = postprocess.evaluate(sim.model.mesh, fields, points=postprocess.triangle_lattice(lattice))
     out = (postprocess.gather(comm, xi), postprocess.gather(comm, v["x"]),
            np.degrees(postprocess.gather(comm, v["gamma"])))
     return out + (postprocess.gather(comm, v["g"]),) if stretch else out

@@ -5,7 +5,7 @@ is pressed onto it by a blank holder.  A hemispherical punch comes down through
 the opening and draws the fabric in (scene ``demos/draping/hemisphere.toml``, a
 quarter with symmetry edges).  The fibres are nearly inextensible and the fabric
 is weak in shear, so it conforms to the dome by shearing, as a pin-jointed net
-(fishnet) would: :mod:`fenics_fibershell.fishnet` computes that net on the punch
+(fishnet) would: :mod:`fenics_fibershell.studies.fishnet` computes that net on the punch
 independently, and the demo compares the two shear-angle fields where the FE
 fabric lies on the punch.
 
@@ -36,9 +36,10 @@ from pathlib import Path
 import numpy as np
 from mpi4py import MPI
 
-from fenics_fibershell import fishnet, postprocess
-from fenics_fibershell.scene import from_dict, read
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell.studies import fishnet
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.run.scene import from_dict, read
+from fenics_fibershell.run.simulation import Simulation
 
 comm = MPI.COMM_WORLD
 HERE = Path(__file__).resolve().parent
@@ -64,7 +65,7 @@ def scene_for(case, overrides=None):
 def samples(sim, lattice=6):
     """Reference points ``xi``, current positions ``x`` and shear angle (degrees) at a
     lattice of points inside every cell, gathered on every rank."""
-    xi, v = postprocess.evaluate(sim.mesh, {"gamma": sim.kin.shear_angle(0, 1), "x": sim.kin.current.x},
+    xi, v = postprocess.evaluate(sim.model.mesh, {"gamma": sim.model.kin.shear_angle(0, 1), "x": sim.model.kin.current.x},
                                  points=postprocess.triangle_lattice(lattice))
     return (postprocess.gather(comm, xi), postprocess.gather(comm, v["x"]),
             np.degrees(postprocess.gather(comm, v["gamma"])))
@@ -102,8 +103,9 @@ def contact_cost(sim, repeat=3):
     """At the final state: seconds of one Newton iteration (assemble F and J,
     refactorise, solve; :func:`solver.newton_iteration`) and of its contact part,
     the tools' residual and Jacobian forms assembled alone (best of ``repeat``)."""
-    from fenics_fibershell import compat, solver
-    p = sim.problem
+    from fenics_fibershell import compat
+    from fenics_fibershell.solvers import solver
+    p = sim.model.problem
     first, count = len(p.internal_forms), len(p.tools)
     forms_F, forms_J = p.residual_forms[first:first + count], p.jacobian_forms[first:first + count]
     x = compat.petsc_vector(p.state).copy()

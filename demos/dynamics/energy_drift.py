@@ -16,7 +16,7 @@ steps with both schemes of ``[dynamics]``:
   conserving for linear problems only; on this one its energy error grows
   until Newton fails (Simo & Tarnow, ZAMP 43 (1992) 757);
 * ``energy_conserving``: the midpoint rule with the averaged force
-  (:class:`fenics_fibershell.dynamics.EnergyConserving`).
+  (:class:`fenics_fibershell.solvers.dynamics.EnergyConserving`).
 
 It reports the largest drift ``max |E(t) - E(0)| / E(0)`` of the total energy
 over the run (or up to the failure), per period, and the mass ``1 . M 1``
@@ -35,9 +35,10 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from fenics_fibershell import compat, postprocess
-from fenics_fibershell.scene import load
-from fenics_fibershell.simulation import Simulation
+from fenics_fibershell import compat
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.run.scene import load
+from fenics_fibershell.run.simulation import Simulation
 
 comm = MPI.COMM_WORLD
 SCENE = Path(__file__).resolve().parents[1] / "benchmarks" / "cantilever_vibration.toml"
@@ -61,10 +62,10 @@ def scene(steps_per_period, periods, scheme="generalized_alpha", start="swing"):
 
 def total_mass(sim) -> float:
     """``1 . M 1`` for a unit displacement along z: the mass the matrix carries."""
-    ones = compat.function(sim.problem.W)
-    x = ufl.SpatialCoordinate(sim.mesh)
+    ones = compat.function(sim.model.problem.W)
+    x = ufl.SpatialCoordinate(sim.model.mesh)
     one = 1.0 + x[0] - x[0]                   # a constant that keeps the mesh (UFL drops it from 1.0)
-    compat.interpolate_displacement(ones, sim.problem, ufl.as_vector([0 * one, 0 * one, one]))
+    compat.interpolate_displacement(ones, sim.model.problem, ufl.as_vector([0 * one, 0 * one, one]))
     e = compat.petsc_vector(ones)
     M = sim.mass.assemble()
     mass = e.dot(M * e)

@@ -66,7 +66,7 @@ from typing import Callable
 import ufl
 from ufl import avg, dot, grad, jump
 
-from .energy import DoubleForce
+from fenics_fibershell.theory.energy import DoubleForce
 
 i, = ufl.indices(1)
 al, be = ufl.indices(2)

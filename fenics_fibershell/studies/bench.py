@@ -32,8 +32,10 @@ from typing import Callable
 
 from mpi4py import MPI
 
-from . import postprocess, verify
-from .scene import load, read, toml_value
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import load, read, toml_value
+from fenics_fibershell.studies.timing import fresh_mpi_env, machine, newton_iteration_cost, say
 
 # This code's own P4 result with the symmetric edge terms (0.3005924577 on
 # 24 x 24, 0.3005924583 on 32 x 32), used as "converged" to measure errors below
@@ -139,16 +141,6 @@ class Sweep:
                         self.configs += [Config(b, m, k, a, variant) for m in range(count)]
 
 
-MPIRUN = ["mpirun", "--allow-run-as-root", "--oversubscribe", "-n"]
-
-
-def fresh_mpi_env(env=None) -> dict:
-    """``env`` (default: this process's) without the variables of a running MPI job,
-    so that an ``mpirun`` started from inside one begins a job of its own."""
-    return {k: v for k, v in (os.environ if env is None else env).items()
-            if not k.startswith(("OMPI_", "PMIX_", "OPAL_"))}
-
-
 def run_process(scene: Path, overrides: dict, workdir: Path, env=None) -> tuple[dict, float]:
     """``fibershell run`` on ``scene`` with ``overrides`` (as ``--set``) in a fresh
     process: (result.json, wall seconds)."""
@@ -194,10 +186,6 @@ def orders(group) -> list:
     """Observed orders ``log2(e_i / e_i+1)`` between successive meshes (each halves h)."""
     return [math.log2(a["rel_error"] / b["rel_error"]) if a["rel_error"] > 0 and b["rel_error"] > 0 else math.nan
             for a, b in zip(group, group[1:])]
-
-
-def say(message):
-    print(message, flush=True)
 
 
 def cheapest(runs, benchmark, tolerance):
@@ -303,39 +291,9 @@ def summary_markdown(doc) -> str:
 def iteration_cost(scene_name, cells):
     """:func:`newton_iteration_cost` of ``demos/benchmarks/<scene_name>`` on the
     scene's mesh replaced by ``cells`` (the scene's degree)."""
-    from .simulation import Simulation
+    from fenics_fibershell.run.simulation import Simulation
     sim = Simulation(load(verify.BENCHMARKS / scene_name, {"geometry.cells": list(cells)}), log=lambda m: None)
-    return {"scene": scene_name, "cells": list(cells), **newton_iteration_cost(sim.problem)}
-
-
-def newton_iteration_cost(p) -> dict:
-    """Compile problem ``p``, set ``t = 1`` and time one Newton iteration
-    (:func:`solver.newton_iteration`: assemble F and J, numeric refactorisation,
-    solve) against one full LU factorisation (analysis and numeric, MUMPS) of the
-    same Jacobian, both with the production settings of
-    ``solver.LINEAR_SOLVERS["direct"]``; best of three, seconds."""
-    from . import compat, solver
-    from .cost import clock
-    p.compile()
-    p.t.value = 1.0
-    p.update_boundary_values()
-    x = compat.petsc_vector(p.state)
-
-    def assemble():
-        solver.assemble_residual(p, x)
-        solver.assemble_jacobian(p)
-    assembly = clock(assemble)
-
-    def fresh_lu():
-        lu = solver.LinearSolver(p.mesh.comm, "direct")
-        lu.factor(p.A)
-        return lu
-    lu_s = clock(lambda: fresh_lu().close())
-    lu = fresh_lu()                # later factorisations on this one are numeric only, as in SNES
-    iteration = clock(lambda: solver.newton_iteration(p, x.copy(), lu))
-    lu.close()
-    return {"degree": p.degree, "dofs": p.num_dofs, "assembly_s": assembly, "lu_s": lu_s,
-            "refactor_solve_s": iteration - assembly, "iteration_s": iteration, "iteration_over_lu": iteration / lu_s}
+    return {"scene": scene_name, "cells": list(cells), **newton_iteration_cost(sim.model.problem)}
 
 
 def fitted_exponent(points) -> float:
@@ -441,10 +399,3 @@ def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None)
         plot_iteration_cost(cost, staging / "iteration_cost.png")
         (staging / "summary.md").write_text(summary_markdown(doc))
     return doc
-
-
-def machine() -> str:
-    """Core count and CPU model of this machine."""
-    cpu = next((line.split(":", 1)[1].strip() for line in Path("/proc/cpuinfo").read_text().splitlines()
-                if line.startswith("model name")), "unknown CPU")
-    return f"{os.cpu_count()} cores, {cpu}"

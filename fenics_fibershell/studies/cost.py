@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import datetime
 import json
-import math
 import time
 from pathlib import Path
 
@@ -30,8 +29,12 @@ import basix
 import ufl
 from mpi4py import MPI
 
-from . import compat, postprocess, solver, verify
-from .scene import load
+from fenics_fibershell import compat
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.solvers import solver
+from fenics_fibershell.studies import verify
+from fenics_fibershell.run.scene import load
+from fenics_fibershell.studies.timing import clock, machine, newton_iteration_cost
 
 # scene (relative to demos/benchmarks) -> its meshes' cells: about 1e4 and 5e4 dofs
 # (Koiter P3, full model P2), and the bias-extension study's finest mesh (P2 with P1
@@ -41,16 +44,6 @@ SCENES = {"scordelis_lo.toml": ((19, 19), (43, 43)), "full_model.toml": ((29, 29
 QUICK = {"scordelis_lo.toml": ((4, 4),), "full_model.toml": ((4, 4),)}
 INTEGRALS = {"cell": ("cells", basix.CellType.triangle), "interior_facet": ("interior facets", basix.CellType.interval),
              "exterior_facet": ("boundary edges", basix.CellType.interval)}
-
-
-def clock(f, repeat=3) -> float:
-    """Best wall time of ``repeat`` calls of ``f`` (seconds)."""
-    best = math.inf
-    for _ in range(repeat):
-        start = time.perf_counter()
-        f()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def by_integral_type(form) -> dict:
@@ -93,10 +86,9 @@ def quadrature_points(form) -> str:
 def profile(scene_name, cells, log=print) -> dict:
     """One Newton iteration of ``demos/benchmarks/<scene_name>`` on ``cells``
     (the scene's degree) at ``t = 1``, taken apart (see the module docstring)."""
-    from .bench import newton_iteration_cost
-    from .simulation import Simulation
+    from fenics_fibershell.run.simulation import Simulation
     sim = Simulation(load(verify.BENCHMARKS / scene_name, {"geometry.cells": list(cells)}), log=lambda m: None)
-    p = sim.problem
+    p = sim.model.problem
     row = {"scene": scene_name, "cells": list(cells), **newton_iteration_cost(p)}
     x = compat.petsc_vector(p.state)
     row["jacobian_s"] = clock(lambda: solver.assemble_jacobian(p, x))
@@ -162,7 +154,6 @@ def study(out: Path, quick=False, log=print, scenes=None) -> dict:
     """Profile every scene of ``scenes`` (``{scene file: (cells, ...)}``, each ``cells``
     a mesh's ``geometry.cells``; default :data:`SCENES`, or :data:`QUICK` with
     ``quick``); write ``cost.json`` and ``summary.md`` to ``out`` (replaced whole)."""
-    from .bench import machine
     started = time.perf_counter()
     scenes = scenes or (QUICK if quick else SCENES)
     rows = [profile(scene, cells, log) for scene, meshes in scenes.items() for cells in meshes]

@@ -14,9 +14,9 @@ from pathlib import Path
 import ufl
 from mpi4py import MPI
 
-from . import compat
+from fenics_fibershell import compat
 
-MESH_SCRIPTS = Path(__file__).resolve().parent.parent / "meshes"
+MESH_SCRIPTS = Path(__file__).resolve().parents[2] / "meshes"
 
 
 def plane(xi):

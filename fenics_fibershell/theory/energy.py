@@ -2,9 +2,9 @@
 
 Each function returns an :class:`Effect`: a strain-energy density ``W`` per
 unit *reference* area (force/length) written through the kinematics of
-:mod:`fenics_fibershell.kinematics`, and, for effects that see second
+:mod:`fenics_fibershell.theory.kinematics`, and, for effects that see second
 derivatives of the position, the data the C0 interior penalty needs
-(:mod:`fenics_fibershell.c1`).  The model of the theory's Sec. "A simple
+(:mod:`fenics_fibershell.discretisation.c1`).  The model of the theory's Sec. "A simple
 generalized fabric model" (e:eg_W1) with ``shared/theory/ERRATA.md`` applied
 is the sum of these terms; the scene decides which exist.
 
@@ -19,7 +19,7 @@ from typing import Callable
 import ufl
 from ufl import conditional, dot, inner, ln, lt
 
-from .kinematics import MEASURES, MODES, Fibre, Kinematics
+from fenics_fibershell.theory.kinematics import MEASURES, MODES, Fibre, Kinematics
 
 
 @dataclass

@@ -17,7 +17,7 @@ import time
 import ufl
 import ufl.corealg.traversal
 
-from . import compat
+from fenics_fibershell import compat
 
 
 def fill_cache(ufl_forms, comm, jit_params=None, workers=None) -> list:

@@ -29,9 +29,9 @@ import numpy as np
 import ufl
 from petsc4py import PETSc
 
-from . import compat
-from .solver import assemble_jacobian, clear_options, set_options
-from .stability import symmetric_part
+from fenics_fibershell import compat
+from fenics_fibershell.solvers.solver import assemble_jacobian, clear_options, set_options
+from fenics_fibershell.solvers.stability import symmetric_part
 
 _SHIFT_INVERT = {"st_type": "sinvert", "st_ksp_type": "preonly", "st_pc_type": "lu",
                  "st_pc_factor_mat_solver_type": "mumps", "eps_type": "krylovschur"}

@@ -11,8 +11,8 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from . import compat
-from .scene import EDGE_COMPONENTS, SceneError
+from fenics_fibershell import compat
+from fenics_fibershell.run.scene import EDGE_COMPONENTS, SceneError
 
 
 def reactions(problem) -> dict:
@@ -69,7 +69,7 @@ class ReactionMoment:
 
 
 class Outputs:
-    """The scene's named outputs of a :class:`~fenics_fibershell.problem.ShellProblem`,
+    """The scene's named outputs of a :class:`~fenics_fibershell.discretisation.problem.ShellProblem`,
     checked against it when built (a :class:`SceneError` naming the key)."""
 
     def __init__(self, scene, problem, quantity):

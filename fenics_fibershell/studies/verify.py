@@ -19,11 +19,11 @@ from typing import Callable
 
 from mpi4py import MPI
 
-from . import postprocess
-from .scene import load
-from .simulation import Simulation
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.run.scene import load
+from fenics_fibershell.run.simulation import Simulation
 
-BENCHMARKS = Path(__file__).resolve().parent.parent / "demos" / "benchmarks"
+BENCHMARKS = Path(__file__).resolve().parents[2] / "demos" / "benchmarks"
 
 
 # --- analytic references -------------------------------------------------------

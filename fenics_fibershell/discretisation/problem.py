@@ -7,7 +7,7 @@ residual and one Jacobian form per *kernel group* of effects
 (:meth:`ShellProblem.kernel_group`: effects that share their edge data are
 summed, the rest keep kernels of their own, which compile much faster than one
 large one), and an effect that a scene does not name is never built.
-Solving it is :mod:`fenics_fibershell.solver`'s business.
+Solving it is :mod:`fenics_fibershell.solvers.solver`'s business.
 """
 from __future__ import annotations
 
@@ -17,9 +17,11 @@ from dataclasses import dataclass, field
 import numpy as np
 import ufl
 
-from . import c1, compat, jit, mip, stability
-from .kinematics import Kinematics
-from .solver import PROXIMAL_FACTORS
+from fenics_fibershell.discretisation import c1, jit
+from fenics_fibershell import compat
+from fenics_fibershell.solvers import mip, stability
+from fenics_fibershell.theory.kinematics import Kinematics
+from fenics_fibershell.solvers.solver import PROXIMAL_FACTORS
 
 @dataclass
 class Edge:

@@ -35,9 +35,9 @@ import numpy as np
 import ufl
 from petsc4py import PETSc
 
-from . import compat
+from fenics_fibershell import compat
 
-from .solver import clear_options, set_options
+from fenics_fibershell.solvers.solver import clear_options, set_options
 
 # MUMPS LDL^T of a symmetric indefinite matrix.  ICNTL(13) = 1 keeps the root
 # front off ScaLAPACK, which would not count its negative pivots in parallel;

@@ -41,9 +41,9 @@ from dataclasses import dataclass
 import numpy as np
 from petsc4py import PETSc
 
-from . import compat
-from .modes import vibration_modes
-from .solver import LinearSolver, Newton, StepFailed, assemble_jacobian, assemble_residual
+from fenics_fibershell import compat
+from fenics_fibershell.solvers.modes import vibration_modes
+from fenics_fibershell.solvers.solver import LinearSolver, Newton, StepFailed, assemble_jacobian, assemble_residual
 
 SAME = PETSc.Mat.Structure.SAME_NONZERO_PATTERN
 
@@ -276,7 +276,7 @@ class TimeStepper(Newton):
         the energies' time series (dict of lists, key ``t`` the times).
 
         Raises :class:`solver.StepFailed` (the last converged state stays in ``u``)."""
-        p, s = self.problem, self.scheme
+        p = self.problem
         start = time.perf_counter()
         self._initial_acceleration()
         f_int, r_loads = self._forces(self.x_n, 0.0)

@@ -310,7 +310,7 @@ def stiffness_value(value, parameters: dict) -> float:
 
 def _energy_entry(path, k, raw_e, expr, families) -> dict:
     """Validate ``energy[k]`` against the declaration of its term (energy.TERMS)."""
-    from .energy import REQUIRED, TERMS
+    from fenics_fibershell.theory.energy import REQUIRED, TERMS
     eo: dict = {}
     e = _Table(path, f"energy[{k}]", raw_e, eo)
     term = TERMS[e.get("term", str, required=True, choices=tuple(TERMS))]
@@ -395,7 +395,7 @@ def _named_tables(path, key, items, what):
 
 def _tools(path, top, expr) -> list:
     """The ``[[tools]]`` tables: rigid tools the sheet may not penetrate (:mod:`contact`)."""
-    from .contact import SHAPES
+    from fenics_fibershell.discretisation.contact import SHAPES
     positive, nonneg = _finite(path, positive=True), _finite(path, nonnegative=True)
     out = []
     for k, raw_t, tool in _named_tables(path, "tools", top.get("tools", list, default=[]), "tool name"):
@@ -458,7 +458,7 @@ def _dynamics(path, top, expr, raw, out) -> dict:
     if scheme == "energy_conserving":
         if rho_inf != 1.0:
             raise SceneError(path, "dynamics.rho_inf", "the energy-conserving scheme dissipates nothing: remove rho_inf")
-        from .energy import TERMS
+        from fenics_fibershell.theory.energy import TERMS
         degree = out["discretisation"]["degree"]
         constrained = [k for k, e in enumerate(out["energy"])
                        if TERMS[e["term"]].multipliers and TERMS[e["term"]].multipliers(e, degree)]
@@ -536,7 +536,7 @@ def _validate(raw: dict, path: Path) -> Scene:
         if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
             raise SceneError(path, f"parameters.{key}", f"must be a finite number, got {value!r}")
     expr = Expressions(path, {k: float(v) for k, v in params.items()})
-    finite, nonneg, positive = _finite(path), _finite(path, nonnegative=True), _finite(path, positive=True)
+    nonneg, positive = _finite(path, nonnegative=True), _finite(path, positive=True)
 
     g = top.sub("geometry")
     mesh = g.get("mesh", str, required=True)
@@ -553,7 +553,7 @@ def _validate(raw: dict, path: Path) -> Scene:
         g.get("diagonal", str, default="right", choices=("right", "left", "crossed", "right_left", "left_right"))
         edge_names = ["left", "right", "bottom", "top"]
     elif mesh.startswith("gmsh:"):
-        from .geometry import MESH_SCRIPTS
+        from fenics_fibershell.discretisation.geometry import MESH_SCRIPTS
         script = MESH_SCRIPTS / f"{mesh[5:]}.py"
         if not script.is_file():
             raise SceneError(path, "geometry.mesh", f"no gmsh script {script}")
@@ -585,7 +585,7 @@ def _validate(raw: dict, path: Path) -> Scene:
     degree = d.get("degree", int, default=2, choices=(2, 3, 4))
     d.get("quadrature_degree", int, default=None, check=positive)     # None: per effect
     d.get("penalty", float, default=8.0 * degree ** 2, check=positive)
-    from .c1 import VARIANTS
+    from fenics_fibershell.discretisation.c1 import VARIANTS
     d.get("interior_penalty", str, default="auto", choices=("auto", *VARIANTS))
     d.get("in_plane", bool, default=False)
     d.finish()
@@ -668,7 +668,7 @@ def _validate(raw: dict, path: Path) -> Scene:
     s.get("max_cuts", int, default=6, check=nonneg)
     if s.get("linear", bool, default=False) and s.out["steps"] != 1:
         raise SceneError(path, "solver.linear", "the geometrically linear problem is solved once: set steps = 1")
-    from .solver import LINEAR_SOLVERS
+    from fenics_fibershell.solvers.solver import LINEAR_SOLVERS
     s.get("linear_solver", str, default="direct", choices=tuple(LINEAR_SOLVERS))
     s.get("stability_check", bool, default=True)
     s.get("newton", str, default="standard", choices=("standard", "mip"))

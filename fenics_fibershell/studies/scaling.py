@@ -33,9 +33,10 @@ from pathlib import Path
 
 from mpi4py import MPI
 
-from . import postprocess, verify
-from .bench import MPIRUN, fresh_mpi_env, machine, say
-from .scene import EDGE_COMPONENTS, load
+from fenics_fibershell.run import postprocess
+from fenics_fibershell.studies import verify
+from fenics_fibershell.studies.timing import MPIRUN, fresh_mpi_env, machine, say
+from fenics_fibershell.run.scene import EDGE_COMPONENTS, load
 
 SCENE = "scordelis_lo.toml"
 # n x n cells, P3: 3 (3n + 1)^2 dofs: 7203, 28227, 111747, 444675, 1009200
@@ -72,12 +73,13 @@ def worker(scene_path, json_path, scene_overrides=None, comm=MPI.COMM_WORLD) -> 
     its production settings; the point outputs are read after the first (from
     the reference state with zero boundary values: the geometrically linear
     solution)."""
-    from . import compat, solver
-    from .simulation import Simulation, peak_memory_mib
+    from fenics_fibershell import compat
+    from fenics_fibershell.solvers import solver
+    from fenics_fibershell.run.simulation import Simulation, peak_memory_mib
     start = time.perf_counter()
     scene = load(scene_path, scene_overrides)
     sim = Simulation(scene, comm, log=lambda m: None)
-    p = sim.problem
+    p = sim.model.problem
     p.compile()
     setup_s = time.perf_counter() - start
     p.t.value = 1.0
@@ -106,7 +108,7 @@ def measure(series: Series, cells: int, workdir: Path) -> dict:
     if series.blas_threads is not None:
         env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = str(series.blas_threads)
     out = workdir / "iterations.json"
-    command = [sys.executable, "-m", "fenics_fibershell.scaling", str(verify.BENCHMARKS / SCENE), str(out),
+    command = [sys.executable, "-m", "fenics_fibershell.studies.scaling", str(verify.BENCHMARKS / SCENE), str(out),
                json.dumps(overrides(cells, series.linear_solver))]
     if series.ranks > 1:
         command = [*MPIRUN, str(series.ranks), *command]
@@ -238,5 +240,5 @@ def scale(out: Path, quick=False, log=say, cells=None, series=None) -> dict:
     return doc
 
 
-if __name__ == "__main__":          # one configuration: python -m fenics_fibershell.scaling SCENE JSON
+if __name__ == "__main__":          # one configuration: python -m fenics_fibershell.studies.scaling SCENE JSON
     worker(sys.argv[1], sys.argv[2], json.loads(sys.argv[3]))

@@ -1,4 +1,4 @@
-"""Solving a :class:`~fenics_fibershell.problem.ShellProblem`: assembly at a
+"""Solving a :class:`~fenics_fibershell.discretisation.problem.ShellProblem`: assembly at a
 state, linear solvers, Newton (PETSc SNES) and load stepping.
 
 :func:`assemble_residual` and :func:`assemble_jacobian` evaluate the discrete
@@ -16,7 +16,7 @@ import numpy as np
 from mpi4py import MPI
 from petsc4py import PETSc
 
-from . import compat
+from fenics_fibershell import compat
 
 SNES_OPTIONS = {
     "snes_type": "newtonls",

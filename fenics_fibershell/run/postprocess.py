@@ -14,7 +14,7 @@ import numpy as np
 import ufl
 from mpi4py import MPI
 
-from . import compat
+from fenics_fibershell import compat
 
 # Points inside the reference triangle (none on an edge): values there are
 # unambiguous whichever side of an inter-element edge they would fall on.

@@ -57,7 +57,7 @@ from ufl.algorithms import extract_coefficients
 from ufl.algorithms.map_integrands import map_integrand_dags
 from ufl.corealg.multifunction import MultiFunction
 
-from . import compat
+from fenics_fibershell import compat
 
 
 def _components(measure) -> list:

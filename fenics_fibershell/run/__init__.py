@@ -1,0 +1,9 @@
+"""A scene and its run: from a TOML file to a result directory.
+
+- :mod:`.scene`: the scene file's schema, validation and expressions.
+- :mod:`.model`: the scene turned into a model (mesh, fibres, effects, supports, tools, loads).
+- :mod:`.simulation`: the model's run along its load path or in time, and its results.
+- :mod:`.outputs`: what a run reports of a state: reactions, point values, averages.
+- :mod:`.fields`: the VTK fields of a state (displacement, fibres, stresses, contact).
+- :mod:`.postprocess`: values at points, integrals, and files written whole or not at all.
+"""

@@ -1,0 +1,78 @@
+"""The fields of a state written for ParaView: displacement, fibre measures, stresses, contact.
+
+Every field is interpolated into the displacement's Lagrange space and written as
+VTK Lagrange cells (:func:`compat.write_vtk`), so ParaView shows the curved P2/P3
+cells as they are.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fenics_fibershell import compat
+
+
+def state_fields(model):
+    """``(vector fields, scalar fields)`` to write: the displacement; per family
+    stretch and curvatures; the shear angle; the stress and couple components
+    tau^ab, M0^ab, Mbar0_i^ab (per reference area, e:consticomoo)."""
+    p, kin = model.problem, model.kin
+    scalars = {}
+    for name, k in model.family_index.items():
+        f = kin.fibres[k]
+        scalars.update({f"stretch[{name}]": f.lam, f"kappa_n[{name}]": f.kappa_n,
+                        f"kappa_g[{name}]": f.kappa_g, f"tau_g[{name}]": f.tau_g})
+    if len(model.family_index) >= 2:
+        scalars["shear_angle"] = kin.shear_angle(0, 1)
+    tensors = {"tau": sum(e.tau for e in p.effects)}
+    couples = [e.M0 for e in p.effects if e.M0 is not None]
+    if couples:
+        tensors["M0"] = sum(couples)
+    for name, k in model.family_index.items():
+        in_plane = [e.Mbar0 for e in p.effects if e.Mbar0 is not None and e.fibre is kin.fibres[k]]
+        if in_plane:
+            tensors[f"Mbar0[{name}]"] = sum(in_plane)
+    for label, T in tensors.items():
+        base, _, fam = label.partition("[")
+        for a, b in ((0, 0), (0, 1), (1, 1)):
+            scalars[f"{base}^{a + 1}{b + 1}" + (f"[{fam}" if fam else "")] = T[a, b]
+    S = compat.scalar_space(model.mesh, p.degree)
+    out = []
+    for name, e in scalars.items():
+        fn = compat.function(S, name)
+        compat.interpolate_expression(fn, e)
+        out.append(fn)
+    return [p.displacement()], out
+
+
+def contact_fields(model) -> list:
+    """Per tool the contact pressure (force per current area, >= 0) and the gap
+    ``-d`` (length; < 0 where the sheet penetrates), on the displacement's nodes."""
+    p, out = model.problem, []
+    S = compat.scalar_space(model.mesh, p.degree)
+    for tool in p.tools:
+        for name, e in ((f"contact_pressure[{tool.name}]", tool.force_density / model.kin.J),
+                        (f"gap[{tool.name}]", -tool.penetration)):
+            fn = compat.function(S, name)
+            compat.interpolate_expression(fn, e)
+            out.append(fn)
+    return out
+
+
+def write_fields(model, directory, motion=(), modes=(), buckling=()):
+    """:func:`state_fields` as VTK Lagrange cells: ``directory/displacement.pvd`` and,
+    if there are any, ``directory/fibres.pvd``; with tools ``contact.pvd``
+    (:func:`contact_fields`); a dynamic run's ``motion`` (``(t, displacement)``
+    pairs) as ``motion.pvd``; mode shapes ``modes.pvd`` and ``buckling_modes.pvd``
+    (the mode number as time).  Collective: every rank calls it."""
+    directory = Path(directory)
+    vector, scalars = state_fields(model)
+    compat.write_vtk(directory / "displacement.pvd", model.mesh, vector)
+    if scalars:
+        compat.write_vtk(directory / "fibres.pvd", model.mesh, scalars)
+    if model.problem.tools:
+        compat.write_vtk(directory / "contact.pvd", model.mesh, contact_fields(model))
+    if motion:
+        compat.write_vtk_series(directory / "motion.pvd", model.mesh, [(t, [u]) for t, u in motion])
+    for name, shapes in (("modes", modes), ("buckling_modes", buckling)):
+        if shapes:
+            compat.write_vtk_series(directory / f"{name}.pvd", model.mesh, [(k + 1, [u]) for k, u in enumerate(shapes)])

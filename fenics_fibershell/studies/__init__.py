@@ -1,0 +1,9 @@
+"""The studies: verification against references, and what accuracy and speed cost.
+
+- :mod:`.verify`: ``fibershell verify``, the benchmark scenes against analytic solutions.
+- :mod:`.bench`: ``fibershell bench accuracy``, error against time over mesh, degree, penalty.
+- :mod:`.cost`: ``fibershell bench cost``, one Newton iteration taken apart.
+- :mod:`.scaling`: ``fibershell bench scale``, Newton iterations against dofs and ranks.
+- :mod:`.timing`: stopwatches and machine facts shared by the studies.
+- :mod:`.fishnet`: the pin-jointed net on a sphere, the drape's independent reference.
+"""
