@@ -1,6 +1,7 @@
 """The ``fibershell`` command: ``run`` a scene, ``verify`` the benchmarks, ``info``.
 
-Exit codes: 0 success, 1 a solver failure or a failed benchmark, 2 bad input.
+Exit codes: 0 success, 1 a solver failure or a failed benchmark, 2 bad input,
+130 interrupted (Ctrl-C; nothing half-written is left, the compile workers end too).
 """
 from __future__ import annotations
 
@@ -102,6 +103,9 @@ def main(argv=None) -> int:
         if MPI.COMM_WORLD.rank == 0:
             print(f"fibershell: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"fibershell: interrupted (rank {MPI.COMM_WORLD.rank})", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

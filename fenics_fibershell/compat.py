@@ -6,8 +6,15 @@ NumPy arrays and PETSc objects (vectors, matrices, solvers).
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
+import functools
 import logging
+import os
+import signal
+import threading
 import weakref
+from time import monotonic as _monotonic, sleep as _sleep
 from pathlib import Path
 
 import basix
@@ -19,6 +26,7 @@ from petsc4py import PETSc
 import dolfinx
 import dolfinx.fem
 import dolfinx.jit
+import ffcx.codegeneration.jit
 import dolfinx.fem.petsc
 import dolfinx.geometry
 import dolfinx.io
@@ -31,6 +39,13 @@ DOLFINX_VERSION = dolfinx.__version__
 # Interior-facet integrals need ghosted shared facets: with GhostMode.none a
 # 2-rank run silently loses facets (shared/notes/DOLFINX-0.5.2-FACTS.md).
 GHOST_MODE = dolfinx.mesh.GhostMode.shared_facet
+
+# PT-Scotch, DOLFINx 0.5.2's only partitioner on Debian 12 (7.0.3, without
+# SCOTCH_DETERMINISTIC), partitions with threads whose interplay varies: on 2 ranks a
+# 32 x 32 rectangle was split in 6 ways in 6 runs, 16 x 16 in 4, 8 x 12 in 2.
+# With one thread the split repeats (docs/scaling.md, "Determinism on several ranks").
+# Scotch reads this when it first partitions, after this module is imported.
+os.environ.setdefault("SCOTCH_PTHREAD_NUMBER", "1")
 
 
 def rectangle_mesh(comm: MPI.Comm, p0, p1, n, diagonal: str = "right"):
@@ -60,12 +75,85 @@ def _equispaced_coordinates(mesh) -> None:
 
 
 def gmsh_model_to_mesh(model, comm: MPI.Comm, rank: int = 0):
-    """Distribute a gmsh model built on ``rank`` as a 2D parameter mesh.
+    """Distribute a gmsh model built on ``rank`` as a 2D parameter mesh
+    (``model`` is used on ``rank`` only).
 
     Returns ``(mesh, cell_tags, facet_tags)``.
     """
+    _import_gmsh()
     import dolfinx.io.gmshio          # imports gmsh itself (0.3 s): only for gmsh meshes
     return dolfinx.io.gmshio.model_to_mesh(model, comm, rank, gdim=2)
+
+
+# gmsh 4.8 (Debian 12) reports most errors as Python Exceptions, but an error
+# inside its mesher (a mesh size of 0, a curve it cannot recover) is thrown
+# where it cannot be caught and aborts the process ("terminate called after
+# throwing ...", exit -6).  Meshing with General.AbortOnError = 0 logs such
+# errors instead; the logged ones are raised afterwards.
+_GMSH_MESHERS = ("generate", "setOrder", "optimize", "refine", "recombine")
+
+
+def _import_gmsh():
+    """The gmsh module, imported without its change to SIGINT: gmsh 4.8 sets it
+    to the default action on import (Ctrl-C then kills at once, and no cleanup
+    runs) until ``gmsh.finalize``, on every rank that imports it."""
+    previous = signal.getsignal(signal.SIGINT)
+    import gmsh
+    if previous is not None and _in_main_thread() and signal.getsignal(signal.SIGINT) is not previous:
+        signal.signal(signal.SIGINT, previous)
+    return gmsh
+
+
+def gmsh_start():
+    """gmsh, initialised and silent (its messages are logged, not printed)."""
+    gmsh = _import_gmsh()
+    gmsh.initialize()
+    gmsh._fibershell_started = True
+    gmsh.option.setNumber("General.Terminal", 0)
+    return gmsh
+
+
+def gmsh_stop(gmsh) -> None:
+    """``gmsh.finalize``; once only."""
+    if gmsh is not None and getattr(gmsh, "_fibershell_started", False):
+        gmsh.finalize()
+        gmsh._fibershell_started = False
+
+
+@contextlib.contextmanager
+def gmsh_errors_raised(gmsh):
+    """Within it, ``gmsh.model.mesh.generate`` (and setOrder, optimize, refine,
+    recombine) raise an Exception with gmsh's first error message instead of
+    aborting the process."""
+    mesh = gmsh.model.mesh
+    originals = {name: mesh.__dict__[name] for name in _GMSH_MESHERS if name in mesh.__dict__}
+
+    def guarded(function):
+        @functools.wraps(function)
+        def run(*args, **kwargs):
+            try:
+                abort = gmsh.option.getNumber("General.AbortOnError")
+            except Exception:               # a gmsh without the option: as it is
+                return function(*args, **kwargs)
+            gmsh.option.setNumber("General.AbortOnError", 0)
+            gmsh.logger.start()
+            try:
+                function(*args, **kwargs)
+                errors = [m for m in gmsh.logger.get() if m.startswith("Error")]
+            finally:
+                gmsh.logger.stop()
+                gmsh.option.setNumber("General.AbortOnError", abort)
+            if errors:
+                raise Exception(f"{function.__name__}: {errors[0].partition(':')[2].strip()}"
+                                + (f" (and {len(errors) - 1} more errors)" if len(errors) > 1 else ""))
+        return run
+    for name in originals:
+        setattr(mesh, name, guarded(getattr(mesh, name)))
+    try:
+        yield gmsh
+    finally:
+        for name, function in originals.items():
+            setattr(mesh, name, function)
 
 
 def vector_space(mesh, degree: int, dim: int = 3):
@@ -346,7 +434,12 @@ def dirichlet_bc(V, component: int, dofs, value_function):
 
 # FFCx waits only 10 s for a module another process is compiling into the same
 # cache before it gives up (TimeoutError); the largest shell kernels take a minute.
-JIT_PARAMS = {"timeout": 900}
+# FIBERSHELL_CFLAGS replaces DOLFINx's C flags (-O2 -g0) for the kernels: the test
+# suite compiles at -O0 (gcc five times faster on the shell kernels, the same C and,
+# with no fast-math, the same IEEE operations: tests/test_jit.py compares them).  The
+# flags enter the cache key, so runs with other flags never pick these kernels up.
+JIT_PARAMS = {"timeout": 900, **({"cffi_extra_compile_args": os.environ["FIBERSHELL_CFLAGS"].split()}
+                                  if os.environ.get("FIBERSHELL_CFLAGS") else {})}
 
 def _warnings_only(record) -> bool:
     return record.levelno >= logging.WARNING
@@ -390,9 +483,10 @@ def compile_expanded(expanded, jit_params=None):
     return None if expanded is None else dolfinx.fem.form(expanded, jit_params={**JIT_PARAMS, **(jit_params or {})})
 
 
-def jit_cache_dir() -> Path:
-    """The folder of FFCx's JIT cache (every rank sees the same)."""
-    return Path(dolfinx.jit.get_parameters()["cache_dir"]).expanduser()
+def jit_cache_dir(jit_params=None) -> Path:
+    """The folder of FFCx's JIT cache (every rank sees the same), or the one
+    ``jit_params`` name."""
+    return Path(dolfinx.jit.get_parameters(jit_params)["cache_dir"]).expanduser()
 
 
 def compile_into_cache(expanded, jit_params=None) -> bool:
@@ -403,6 +497,263 @@ def compile_into_cache(expanded, jit_params=None) -> bool:
     _, _, code = dolfinx.jit.ffcx_jit.__wrapped__(expanded, form_compiler_params={"scalar_type": "double"},
                                                   jit_params=params)
     return code[0] is not None
+
+
+# --- JIT cache claims that die with their process ------------------------------
+# FFCx 0.5 claims a module by creating its empty ``.c`` file and marks it done
+# by a ``.c.cached`` file.  A compile killed in between (Ctrl-C, SIGTERM,
+# SIGKILL) leaves the ``.c`` without its marker, and every later process
+# waits its JIT timeout (900 s) for it, then fails.  Here each claim is also
+# held as an flock on ``<module>.c.lock``, which the kernel releases however
+# the process ends: a lock file that nobody holds, beside a ``.c`` without its
+# ``.c.cached``, is a compile of this package that died, and the next claim
+# discards it and compiles afresh.  A compile interrupted by an exception that
+# is not an error (KeyboardInterrupt, :class:`Terminated`) kills its compilers
+# and removes its partial files itself.  Claims of processes outside this
+# package (no lock file) are waited for as FFCx does.
+
+class Terminated(BaseException):
+    """SIGTERM, raised as an exception inside :func:`terminate_cleanly` (like
+    KeyboardInterrupt for SIGINT), so that cleanups run before the process ends."""
+
+
+_CLAIMS: dict = {}       # .c file -> (lock file, its descriptor) of the compiles this process holds
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _in_main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+@contextlib.contextmanager
+def terminate_cleanly():
+    """Within it (main thread, SIGTERM at its default action), SIGTERM raises
+    :class:`Terminated`; once it has unwound the block, the process ends by
+    SIGTERM as it would have.  Elsewhere it changes nothing."""
+    if not _in_main_thread() or signal.getsignal(signal.SIGTERM) is not signal.SIG_DFL:
+        yield
+        return
+
+    def raise_terminated(signum, frame):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)     # once: the cleanup is not interrupted again
+        raise Terminated()
+    signal.signal(signal.SIGTERM, raise_terminated)
+    try:
+        yield
+    except Terminated:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        os.kill(os.getpid(), signal.SIGTERM)
+        raise                                  # only if SIGTERM is blocked
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+@contextlib.contextmanager
+def signals_deferred():
+    """SIGINT and SIGTERM wait until the block is done (a cleanup is not cut
+    short), then act as they would have (main thread only)."""
+    if not _in_main_thread():
+        yield
+        return
+    got = []
+    previous = {s: signal.getsignal(s) for s in _SIGNALS}
+    for s, handler in previous.items():
+        if handler is not None:
+            signal.signal(s, lambda signum, frame: got.append(signum))
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            if handler is not None:
+                signal.signal(s, handler)
+        for s in dict.fromkeys(got):
+            os.kill(os.getpid(), s)
+
+
+def _lock_claim(lock: Path, timeout: float):
+    """Hold an flock on ``lock``, created if absent: ``(descriptor, fresh)``,
+    ``fresh`` if this call created the file (no claim had been left there)."""
+    deadline = _monotonic() + timeout
+    while True:
+        try:
+            fd, fresh = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666), True
+        except FileExistsError:
+            try:
+                fd, fresh = os.open(lock, os.O_RDWR | os.O_CLOEXEC), False
+            except FileNotFoundError:
+                continue
+        try:
+            while True:
+                try:
+                    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                    break
+                except BlockingIOError:
+                    if _monotonic() > deadline:
+                        raise TimeoutError(f"JIT compilation timed out: {lock} is held by another process "
+                                           f"for more than {timeout} s") from None
+                    _sleep(0.05)
+            try:
+                here, held = os.stat(lock), os.fstat(fd)
+                same = (here.st_dev, here.st_ino) == (held.st_dev, held.st_ino)
+            except FileNotFoundError:
+                same = False
+        except BaseException:
+            os.close(fd)
+            raise
+        if same:
+            return fd, fresh
+        os.close(fd)            # its holder finished and removed it: claim anew
+
+
+def _unlock(lock: Path, fd: int) -> None:
+    """Give up a held claim lock (removed first, so that waiters claim anew)."""
+    try:
+        os.unlink(lock)
+    except FileNotFoundError:
+        pass
+    os.close(fd)
+
+
+def _kill_compilers(cache_dir: Path, module_name: str) -> None:
+    """SIGKILL the compiler processes (gcc, cc1, as, ld) working on
+    ``module_name`` in ``cache_dir``: cffi runs them there, and they name it."""
+    name, here = module_name.encode(), os.path.realpath(cache_dir)
+    killed = []
+    for entry in os.scandir("/proc"):
+        if not entry.name.isdigit() or int(entry.name) == os.getpid():
+            continue
+        try:
+            with open(f"/proc/{entry.name}/cmdline", "rb") as f:
+                if name not in f.read():
+                    continue
+            if os.readlink(f"/proc/{entry.name}/cwd") != here:
+                continue
+            os.kill(int(entry.name), signal.SIGKILL)
+            killed.append(int(entry.name))
+        except OSError:
+            continue
+    for pid in killed:                 # reap those that are this process's own children
+        try:
+            os.waitpid(pid, 0)
+        except ChildProcessError:
+            pass
+
+
+def _discard_partial(cache_dir: Path, module_name: str) -> None:
+    """Kill the compilers of an unfinished module and remove its files (the
+    claim lock excepted)."""
+    _kill_compilers(cache_dir, module_name)
+    for path in cache_dir.glob(f"{module_name}.*"):
+        if not path.name.endswith((".c.lock", ".c.failed", ".c.cached")):
+            try:
+                path.unlink()
+            except FileNotFoundError:
+                pass
+
+
+def _get_cached_module(module_name, object_names, cache_dir, timeout):
+    """FFCx's ``get_cached_module`` with the claim held as a lock (see above)."""
+    original = ffcx.codegeneration.jit._fibershell_get_cached_module
+    cache_dir = Path(cache_dir)
+    c_file, ready = cache_dir / f"{module_name}.c", cache_dir / f"{module_name}.c.cached"
+    if ready.exists():
+        return original(module_name, object_names, cache_dir, timeout)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    lock = cache_dir / f"{module_name}.c.lock"
+    fd, fresh = _lock_claim(lock, timeout)
+    created = None
+    try:
+        if not ready.exists():
+            if not fresh and c_file.exists():       # a claim of this package whose process died
+                _discard_partial(cache_dir, module_name)
+            try:
+                created = os.open(c_file, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_CLOEXEC, 0o666)
+            except FileExistsError:
+                pass                    # claimed outside this package: wait for it as FFCx does
+    finally:
+        if created is not None:
+            os.close(created)
+            _CLAIMS[str(c_file)] = (lock, fd)
+        else:
+            _unlock(lock, fd)
+    if created is not None:
+        return None, None
+    return original(module_name, object_names, cache_dir, timeout)
+
+
+def _release_claim(c_file: str, discard: bool) -> None:
+    lock, fd = _CLAIMS.pop(c_file)
+    c_file = Path(c_file)
+    if discard and not c_file.with_suffix(".c.cached").exists():
+        _discard_partial(c_file.parent, c_file.stem)
+    _unlock(lock, fd)
+
+
+def _claims_released(compile_objects):
+    """Wrap an FFCx ``compile_*``: the claims it takes are given up when it
+    returns or raises; those of a compile interrupted by an exception that is
+    not an error (KeyboardInterrupt, :class:`Terminated`) are discarded."""
+    @functools.wraps(compile_objects)
+    def compile_claimed(*args, **kwargs):
+        before, interrupted = set(_CLAIMS), False
+        try:
+            return compile_objects(*args, **kwargs)
+        except Exception:
+            raise                       # FFCx has moved the .c aside (.c.failed)
+        except BaseException:
+            interrupted = True
+            raise
+        finally:
+            new = set(_CLAIMS) - before
+            if new:
+                with signals_deferred():
+                    for c_file in new:
+                        _release_claim(c_file, interrupted)
+    return compile_claimed
+
+
+def discard_dead_claims(cache_dir=None) -> list:
+    """Remove the unfinished modules in the JIT cache whose claiming process is
+    gone (a lock file nobody holds); returns their names."""
+    cache_dir = Path(cache_dir) if cache_dir is not None else jit_cache_dir()
+    gone = []
+    for lock in cache_dir.glob("*.c.lock"):
+        try:
+            fd = os.open(lock, os.O_RDWR | os.O_CLOEXEC)
+        except FileNotFoundError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)                # a live compile
+            continue
+        try:
+            here, held = os.stat(lock), os.fstat(fd)
+            current = (here.st_dev, here.st_ino) == (held.st_dev, held.st_ino)
+        except FileNotFoundError:
+            current = False
+        if not current:                 # finished and removed meanwhile
+            os.close(fd)
+            continue
+        module_name = lock.name[:-len(".c.lock")]
+        if not (cache_dir / f"{module_name}.c.cached").exists():
+            _discard_partial(cache_dir, module_name)
+            gone.append(module_name)
+        _unlock(lock, fd)
+    return gone
+
+
+def _install_jit_claims() -> None:
+    jit = ffcx.codegeneration.jit
+    if hasattr(jit, "_fibershell_get_cached_module"):
+        return
+    jit._fibershell_get_cached_module = jit.get_cached_module
+    jit.get_cached_module = _get_cached_module
+    for name in ("compile_forms", "compile_elements", "compile_expressions"):
+        setattr(jit, name, _claims_released(getattr(jit, name)))
+
+
+_install_jit_claims()
 
 
 def num_global_dofs(V) -> int:

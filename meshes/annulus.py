@@ -6,8 +6,26 @@ Second-order cells follow the circular edges.
 """
 import math
 
+from fenics_fibershell.discretisation.geometry import MeshError, check_cells, option_number
 
-def build(gmsh, inner_radius=1.0, outer_radius=2.0, angle=2 * math.pi, h=0.25, order=2):
+
+def check(inner_radius=1.0, outer_radius=2.0, angle=2 * math.pi, h=0.25, order=2):
+    """The options checked before gmsh sees them (MeshError naming the option)."""
+    inner_radius = option_number("inner_radius", inner_radius, above=0)
+    outer_radius = option_number("outer_radius", outer_radius, above=0)
+    if outer_radius <= inner_radius:
+        raise MeshError(f"must exceed inner_radius = {inner_radius!r}, got {outer_radius!r}", option="outer_radius")
+    angle = option_number("angle", angle, above=0, at_most=2 * math.pi)
+    h = option_number("h", h, above=0)
+    check_cells("h", h, 2.3 * angle / 2 * (outer_radius ** 2 - inner_radius ** 2) / h ** 2)
+    order = option_number("order", order, integer=True, at_least=1, at_most=3)   # DOLFINx reads orders 1 to 3
+    return {"inner_radius": inner_radius, "outer_radius": outer_radius, "angle": angle, "h": h, "order": order}
+
+
+def build(gmsh, **options):
+    o = check(**options)
+    inner_radius, outer_radius, angle, h, order = (o[k] for k in
+                                                   ("inner_radius", "outer_radius", "angle", "h", "order"))
     occ = gmsh.model.occ
     if angle >= 2 * math.pi - 1e-12:
         outer = occ.addDisk(0, 0, 0, outer_radius, outer_radius)

@@ -7,8 +7,29 @@ groups: surface 1 ``shell``; curves 1 ``bottom``, 2 ``right``, 3 ``top``,
 4 ``left``.
 """
 
+import math
 
-def build(gmsh, length=10.0, width=1.0, n=32, m=1, ratio=1.08):
+from fenics_fibershell.discretisation.geometry import MeshError, check_cells, option_number
+
+
+def check(length=10.0, width=1.0, n=32, m=1, ratio=1.08):
+    """The options checked before gmsh sees them (MeshError naming the option)."""
+    length = option_number("length", length, above=0)
+    width = option_number("width", width, above=0)
+    n = option_number("n", n, integer=True, at_least=1)
+    m = option_number("m", m, integer=True, at_least=1)
+    check_cells("m", m, 2.0 * n * m)
+    check_cells("n", n, 2.0 * n * m)
+    ratio = option_number("ratio", ratio, above=0)
+    if abs((n - 1) * math.log(ratio)) > 600:
+        raise MeshError(f"ratio^(n - 1) = {ratio!r}^{n - 1}: the cells' lengths would span more than "
+                        "the floating-point range", option="ratio")
+    return {"length": length, "width": width, "n": n, "m": m, "ratio": ratio}
+
+
+def build(gmsh, **options):
+    o = check(**options)
+    length, width, n, m, ratio = (o[k] for k in ("length", "width", "n", "m", "ratio"))
     occ = gmsh.model.occ
     corners = [occ.addPoint(x, y, 0) for x, y in ((0, 0), (length, 0), (length, width), (0, width))]
     lines = [occ.addLine(corners[k], corners[(k + 1) % 4]) for k in range(4)]

@@ -378,3 +378,145 @@ def test_overrides_and_set_are_validated_like_the_file(tmp_path):
     result = json.loads((out / "result.json").read_text())
     assert result["scene"]["solver"]["steps"] == 2 and len(result["newton_iterations"]) == 2
     assert main(["run", str(path), "--out", str(out), "--set", "solver.stepz=2"]) == 2
+
+
+# --- gmsh scripts: options checked before gmsh sees them --------------------------
+# gmsh 4.8 aborts the process (exit -6, "terminate called after throwing ...") on
+# an error inside its mesher, e.g. a sector of negative radius or a mesh size of
+# 0: each meshes/*.py checks its options first, and the scene names the option.
+ANNULUS = (verify.BENCHMARKS / "annulus.toml").read_text()
+ANNULUS_OPTIONS = "options = { inner_radius = 1.5, outer_radius = 3.0, angle = 1.5707963267948966, h = 0.2 }"
+STRIP_OPTIONS = "options = { length = 2.0, width = 1.0, n = 4, m = 2, ratio = 1.1 }"
+STRIP = BIAXIAL.replace('mesh = "rectangle"\ncorners = [[0.0, 0.0], [2.0, 1.0]]\ncells = [4, 2]',
+                        f'mesh = "gmsh:graded_strip"\n{STRIP_OPTIONS}\nedges = ["left", "right", "bottom", "top"]')
+assert ANNULUS_OPTIONS in ANNULUS and STRIP_OPTIONS in STRIP
+
+
+def gmsh_options(text, options, **change):
+    """``text`` with the gmsh options table ``options`` changed: ``key=TOML text``,
+    or ``key=None`` to delete it; new keys are added."""
+    pairs = dict(p.split(" = ") for p in options[len("options = { "):-len(" }")].split(", "))
+    for key, value in change.items():
+        if value is None:
+            pairs.pop(key)
+        else:
+            pairs[key] = value
+    return text.replace(options, "options = { " + ", ".join(f"{k} = {v}" for k, v in pairs.items()) + " }")
+
+
+GMSH_BAD = [
+    ("annulus: negative outer radius", gmsh_options(ANNULUS, ANNULUS_OPTIONS, outer_radius="-3.0"),
+     "outer_radius", "must be > 0, got -3.0"),
+    ("annulus: negative outer radius, full annulus",
+     gmsh_options(ANNULUS, ANNULUS_OPTIONS, outer_radius="-3.0", angle=None), "outer_radius", "must be > 0"),
+    ("annulus: inner radius = outer", gmsh_options(ANNULUS, ANNULUS_OPTIONS, inner_radius="3.0"),
+     "outer_radius", "must exceed inner_radius = 3.0"),
+    ("annulus: inner radius > outer", gmsh_options(ANNULUS, ANNULUS_OPTIONS, inner_radius="4.0"),
+     "outer_radius", "must exceed inner_radius = 4.0"),
+    ("annulus: zero inner radius", gmsh_options(ANNULUS, ANNULUS_OPTIONS, inner_radius="0.0"),
+     "inner_radius", "must be > 0"),
+    ("annulus: zero mesh size", gmsh_options(ANNULUS, ANNULUS_OPTIONS, h="0.0"), "h", "must be > 0"),
+    ("annulus: negative mesh size", gmsh_options(ANNULUS, ANNULUS_OPTIONS, h="-0.2"), "h", "must be > 0"),
+    ("annulus: NaN mesh size", gmsh_options(ANNULUS, ANNULUS_OPTIONS, h="nan"), "h", "must be finite"),
+    ("annulus: mesh size giving 1e13 cells", gmsh_options(ANNULUS, ANNULUS_OPTIONS, h="1e-6"), "h", "cells"),
+    ("annulus: angle past a full turn", gmsh_options(ANNULUS, ANNULUS_OPTIONS, angle="7.0"), "angle", "must be <="),
+    ("annulus: order DOLFINx cannot read", gmsh_options(ANNULUS, ANNULUS_OPTIONS, order="4"), "order", "<= 3"),
+    ("annulus: unknown option", gmsh_options(ANNULUS, ANNULUS_OPTIONS, hh="0.2"), "hh",
+     "unknown option of meshes/annulus.py (did you mean 'h'?)"),
+    ("annulus: a string for a number", gmsh_options(ANNULUS, ANNULUS_OPTIONS, h='"fine"'), "h",
+     "must be a number, got 'fine'"),
+    ("annulus: a list for a number", gmsh_options(ANNULUS, ANNULUS_OPTIONS, outer_radius="[3.0]"), "outer_radius",
+     "must be a number"),
+    ("annulus: a boolean for a number", gmsh_options(ANNULUS, ANNULUS_OPTIONS, h="true"), "h", "must be a number"),
+    ("strip: negative length", gmsh_options(STRIP, STRIP_OPTIONS, length="-2.0"), "length", "must be > 0"),
+    ("strip: zero width", gmsh_options(STRIP, STRIP_OPTIONS, width="0.0"), "width", "must be > 0"),
+    ("strip: zero cells along", gmsh_options(STRIP, STRIP_OPTIONS, n="0"), "n", "must be >= 1"),
+    ("strip: negative cells across", gmsh_options(STRIP, STRIP_OPTIONS, m="-1"), "m", "must be >= 1"),
+    ("strip: a fraction of a cell", gmsh_options(STRIP, STRIP_OPTIONS, n="4.5"), "n", "must be an integer"),
+    ("strip: 1e12 cells", gmsh_options(STRIP, STRIP_OPTIONS, n="1000000", m="1000000"), "m", "cells"),
+    ("strip: negative ratio", gmsh_options(STRIP, STRIP_OPTIONS, ratio="-1.08"), "ratio", "must be > 0"),
+    ("strip: ratio past the floating-point range", gmsh_options(STRIP, STRIP_OPTIONS, n="1000", ratio="10.0"),
+     "ratio", "floating-point range"),
+    ("strip: unknown option", gmsh_options(STRIP, STRIP_OPTIONS, lenght="2.0"), "lenght",
+     "unknown option of meshes/graded_strip.py (did you mean 'length'?)"),
+    ("strip: a string for a number", gmsh_options(STRIP, STRIP_OPTIONS, ratio='"1.1"'), "ratio",
+     "must be a number, got '1.1'"),
+]
+
+
+@pytest.mark.parametrize("label,text,option,message", GMSH_BAD, ids=[b[0] for b in GMSH_BAD])
+def test_bad_gmsh_option_exits_2_naming_the_option(tmp_path, capsys, label, text, option, message):
+    path = write(tmp_path, text)
+    out = shared_dir(tmp_path) / "out"
+    assert main(["run", str(path), "--out", str(out)]) == 2
+    if comm.rank == 0:
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and f"{path}: geometry.options.{option}: " in err[0] and message in err[0], err
+    assert not out.exists()
+    with pytest.raises(SceneError) as error:
+        load(path)
+    assert error.value.key == f"geometry.options.{option}"
+
+
+def test_each_gmsh_script_checks_its_options_when_called_directly():
+    """``from_gmsh_script`` (the API, without a scene) checks them too, on every rank."""
+    from fenics_fibershell.discretisation import geometry
+    for name, options, option in (("annulus", {"outer_radius": -2.0}, "outer_radius"),
+                                  ("annulus", {"h": 0}, "h"), ("annulus", {"radius": 1.0}, "radius"),
+                                  ("graded_strip", {"n": 0}, "n"), ("graded_strip", {"ratio": "x"}, "ratio")):
+        with pytest.raises(geometry.MeshError) as err:
+            geometry.from_gmsh_script(name, comm, **options)
+        assert err.value.option == option, (name, options, str(err.value))
+    assert sorted(p.stem for p in geometry.MESH_SCRIPTS.glob("*.py")) == ["annulus", "graded_strip"], \
+        "a new gmsh script: add its bad options to GMSH_BAD"
+
+
+def test_good_gmsh_options_still_mesh(tmp_path):
+    """The defaults and the demos' options pass the checks and mesh."""
+    from fenics_fibershell.discretisation import geometry
+    for name, options in (("annulus", {}), ("annulus", {"angle": 1.0, "order": 1}), ("graded_strip", {}),
+                          ("graded_strip", {"length": 2, "n": 3, "m": 2, "ratio": 1})):
+        mesh, _, _, names = geometry.from_gmsh_script(name, comm, **options)
+        assert mesh.topology.index_map(2).size_global > 0 and names, (name, options)
+    load(write(tmp_path, ANNULUS))
+    load(write(tmp_path, STRIP, "strip.toml"))
+
+
+CLI = [sys.executable, "-m", "fenics_fibershell.cli"]
+
+
+@pytest.mark.serial
+def test_negative_outer_radius_is_a_one_line_error_not_a_gmsh_abort(tmp_path):
+    """The reported case end to end: exit 2 (it was -6, gmsh's abort), one line on
+    stderr naming the option, nothing written."""
+    path = write(tmp_path, gmsh_options(ANNULUS, ANNULUS_OPTIONS, outer_radius="-3.0"))
+    run = subprocess.run([*CLI, "run", str(path), "--out", str(tmp_path / "out")], capture_output=True,
+                         text=True, timeout=300)
+    assert run.returncode == 2, (run.returncode, run.stderr[-2000:])
+    assert run.stderr.strip().splitlines() == [f"fibershell: error: {path}: geometry.options.outer_radius: "
+                                               "must be > 0, got -3.0"], run.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.serial
+def test_a_gmsh_mesher_error_is_raised_not_an_abort(tmp_path):
+    """An error inside gmsh's mesher that the options' checks do not foresee (a
+    mesh size of 0 set by the script itself) is a MeshError with gmsh's message,
+    in a process that goes on (gmsh alone aborts it)."""
+    program = (
+        "from mpi4py import MPI\n"
+        "from fenics_fibershell.discretisation import geometry\n"
+        "def build(gmsh):\n"
+        "    occ = gmsh.model.occ\n"
+        "    [(_, s)] = occ.cut([(2, occ.addDisk(0, 0, 0, 2, 2))], [(2, occ.addDisk(0, 0, 0, 1, 1))])[0]\n"
+        "    occ.synchronize()\n"
+        "    gmsh.model.addPhysicalGroup(2, [s], 1)\n"
+        "    gmsh.option.setNumber('Mesh.CharacteristicLengthMax', 0.0)\n"
+        "    gmsh.model.mesh.generate(2)\n"
+        "try:\n"
+        "    geometry._distribute(build, 'the build', MPI.COMM_SELF)\n"
+        "except geometry.MeshError as e:\n"
+        "    print(e)\n")
+    run = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, (run.returncode, run.stderr[-2000:])
+    assert run.stdout.startswith("the build: gmsh failed: generate: Wrong mesh element size"), run.stdout

@@ -8,7 +8,10 @@ units of the scene.
 """
 from __future__ import annotations
 
+import difflib
 import importlib.util
+import inspect
+import math
 from pathlib import Path
 
 import ufl
@@ -54,24 +57,98 @@ def rectangle(comm: MPI.Comm, p0, p1, n, diagonal: str = "right"):
 
 
 class MeshError(ValueError):
-    """A mesh that cannot be built or read (raised on every rank)."""
+    """A mesh that cannot be built or read (raised on every rank).  ``option``
+    names the gmsh script's option at fault, where one is."""
+
+    def __init__(self, message, option=None):
+        super().__init__(message)
+        self.option = option
+
+
+MAX_CELLS = 10_000_000       # a gmsh script refuses options that would give more cells than this
+
+
+def option_number(name: str, value, integer: bool = False, above=None, at_least=None, at_most=None):
+    """``value`` of a gmsh script's option ``name``, checked before gmsh sees it:
+    a finite number (an integer if ``integer``) ``> above``, ``>= at_least``,
+    ``<= at_most``; else :class:`MeshError` naming the option."""
+    kinds = int if integer else (int, float)
+    if isinstance(value, bool) or not isinstance(value, kinds):
+        raise MeshError(f"must be {'an integer' if integer else 'a number'}, got {value!r}", option=name)
+    if not math.isfinite(value):
+        raise MeshError(f"must be finite, got {value!r}", option=name)
+    if above is not None and not value > above:
+        raise MeshError(f"must be > {above}, got {value!r}", option=name)
+    if at_least is not None and not value >= at_least:
+        raise MeshError(f"must be >= {at_least}, got {value!r}", option=name)
+    if at_most is not None and not value <= at_most:
+        raise MeshError(f"must be <= {at_most}, got {value!r}", option=name)
+    return value if integer else float(value)
+
+
+def check_cells(name: str, value, cells: float):
+    """Refuse option ``name`` = ``value`` if the mesh would have about ``cells`` > MAX_CELLS cells."""
+    if cells > MAX_CELLS:
+        raise MeshError(f"{value!r} gives about {cells:.3g} cells (more than {MAX_CELLS:.0e}): "
+                        "a mistake, or a mesh too large to solve on", option=name)
+
+
+def _load_script(name: str):
+    path = MESH_SCRIPTS / f"{name}.py"
+    if not path.is_file():
+        raise MeshError(f"no gmsh script {path}")
+    spec = importlib.util.spec_from_file_location(f"fibershell_mesh_{name}", path)
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except Exception as e:
+        raise MeshError(f"gmsh script {path} cannot be loaded: {type(e).__name__}: {e}") from None
+    if not callable(getattr(module, "build", None)):
+        raise MeshError(f"gmsh script {path} defines no build(gmsh, **options)")
+    return module
+
+
+def gmsh_script_options(name: str, options: dict) -> dict:
+    """The options of ``meshes/<name>.py`` checked (by its ``check(**options)``,
+    which returns them with its defaults filled in, where it has one) before
+    gmsh sees them; :class:`MeshError` naming the option at fault."""
+    module = _load_script(name)
+    check = getattr(module, "check", None)
+    taker = check if callable(check) else module.build
+    parameters = inspect.signature(taker).parameters
+    if not any(p.kind is p.VAR_KEYWORD for p in parameters.values()):
+        known = [k for k, p in parameters.items() if p.kind is p.KEYWORD_ONLY
+                 or p.kind is p.POSITIONAL_OR_KEYWORD and k != "gmsh"]
+        for key in options:
+            if key not in known:
+                close = difflib.get_close_matches(key, known, n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise MeshError(f"unknown option of meshes/{name}.py{hint}; known: {', '.join(known)}", option=key)
+    if not callable(check):
+        return dict(options)
+    try:
+        return check(**options)
+    except MeshError:
+        raise
+    except (TypeError, ValueError) as e:
+        raise MeshError(f"meshes/{name}.py: {e}") from None
 
 
 def from_gmsh_script(name: str, comm: MPI.Comm = MPI.COMM_WORLD, **params):
     """Build the parameter mesh of ``meshes/<name>.py`` on rank 0 and distribute it.
 
     The script defines ``build(gmsh, **params)``, which adds 2D entities and
-    physical groups to the current gmsh model and meshes it.  Returns
-    ``(mesh, cell_tags, facet_tags, edge names -> facet tags)``.
+    physical groups to the current gmsh model and meshes it, and may define
+    ``check(**params)``, which checks them (:func:`gmsh_script_options`).
+    Returns ``(mesh, cell_tags, facet_tags, edge names -> facet tags)``.
     """
     path = MESH_SCRIPTS / f"{name}.py"
     if not path.is_file():
         raise MeshError(f"no gmsh script {path}")
+    gmsh_script_options(name, params)       # on every rank: each raises the same error
 
     def build(gmsh):
-        spec = importlib.util.spec_from_file_location(f"fibershell_mesh_{name}", path)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
+        module = _load_script(name)
         gmsh.model.add(name)
         module.build(gmsh, **params)
     return _distribute(build, f"gmsh script {path}", comm)
@@ -89,25 +166,26 @@ def from_msh_file(path, comm: MPI.Comm = MPI.COMM_WORLD):
 def _distribute(build, label, comm):
     """Run ``build(gmsh)`` on rank 0, check the result, and distribute the mesh.
     Errors are raised on every rank (no rank is left waiting)."""
-    import gmsh
-    error, names = None, None
+    error, names, option = None, None, None
+    gmsh = compat.gmsh_start() if comm.rank == 0 else None
     if comm.rank == 0:
-        gmsh.initialize()
-        gmsh.option.setNumber("General.Terminal", 0)
         try:
-            build(gmsh)
+            with compat.gmsh_errors_raised(gmsh):
+                build(gmsh)
             if gmsh.model.mesh.getNodes()[0].size == 0 or not gmsh.model.getPhysicalGroups(2):
                 error = f"{label} holds no mesh (no nodes, or no physical surface)"
             names = {gmsh.model.getPhysicalName(1, tag): tag for _, tag in gmsh.model.getPhysicalGroups(1)}
-        except Exception as e:              # gmsh reports unreadable files as plain Exceptions
-            error = f"{label}: {e}"
+        except MeshError as e:              # a script's own check of its options
+            error, option = str(e), e.option
+        except Exception as e:              # gmsh reports its errors as plain Exceptions
+            error = f"{label}: gmsh failed: {' '.join(str(e).split()) or type(e).__name__}"
         if error:
-            gmsh.finalize()
-    error, names = comm.bcast((error, names), root=0)
+            compat.gmsh_stop(gmsh)
+    error, names, option = comm.bcast((error, names, option), root=0)
     if error:
-        raise MeshError(error)
+        raise MeshError(error, option=option)
     try:
-        return (*compat.gmsh_model_to_mesh(gmsh.model, comm, rank=0), names)
+        return (*compat.gmsh_model_to_mesh(gmsh.model if gmsh else None, comm, rank=0), names)
     finally:
         if comm.rank == 0:
-            gmsh.finalize()
+            compat.gmsh_stop(gmsh)

@@ -344,6 +344,8 @@ def _energy_entry(path, k, raw_e, expr, families) -> dict:
                 if fam not in families:
                     raise SceneError(path, f"{name}[{m_}]", f"unknown fibre family {fam!r} "
                                      f"(families: {', '.join(families) or 'none'})")
+                if fam in fams[:m_]:
+                    raise SceneError(path, f"{name}[{m_}]", f"names fibre family {fam!r} twice")
             if kind == "pair" and (len(fams) != 2 or fams[0] == fams[1]):
                 raise SceneError(path, name, "must name two different fibre families")
             if not fams:
@@ -543,8 +545,10 @@ def _validate(raw: dict, path: Path) -> Scene:
     if mesh == "rectangle":
         corners = g.get("corners", list, required=True)
         if (len(corners) != 2 or any(not isinstance(c, list) or len(c) != 2 for c in corners)
-                or not all(isinstance(v, (int, float)) for c in corners for v in c)):
-            raise SceneError(path, "geometry.corners", "must be [[x0, y0], [x1, y1]]")
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                           for c in corners for v in c)):
+            raise SceneError(path, "geometry.corners",
+                             f"must be [[x0, y0], [x1, y1]] of finite numbers, got {corners!r}")
         if corners[1][0] <= corners[0][0] or corners[1][1] <= corners[0][1]:
             raise SceneError(path, "geometry.corners", "needs x1 > x0 and y1 > y0")
         cells = g.get("cells", list, required=True)
@@ -553,11 +557,14 @@ def _validate(raw: dict, path: Path) -> Scene:
         g.get("diagonal", str, default="right", choices=("right", "left", "crossed", "right_left", "left_right"))
         edge_names = ["left", "right", "bottom", "top"]
     elif mesh.startswith("gmsh:"):
-        from fenics_fibershell.discretisation.geometry import MESH_SCRIPTS
+        from fenics_fibershell.discretisation.geometry import MESH_SCRIPTS, MeshError, gmsh_script_options
         script = MESH_SCRIPTS / f"{mesh[5:]}.py"
         if not script.is_file():
             raise SceneError(path, "geometry.mesh", f"no gmsh script {script}")
-        g.get("options", dict, default={})
+        try:                            # the script's own check, before gmsh sees them
+            gmsh_script_options(mesh[5:], g.get("options", dict, default={}))
+        except MeshError as e:
+            raise SceneError(path, "geometry.options" + (f".{e.option}" if e.option else ""), str(e)) from None
         edge_names = g.get("edges", list, required=True)
     elif mesh.startswith("msh:"):
         msh = (path.parent / mesh[4:]).resolve()
@@ -569,6 +576,8 @@ def _validate(raw: dict, path: Path) -> Scene:
     else:
         raise SceneError(path, "geometry.mesh", "must be 'rectangle', 'gmsh:<script in meshes/>' or "
                          f"'msh:<.msh file, relative to the scene>', got {mesh!r}")
+    if not all(isinstance(e, str) for e in edge_names):
+        raise SceneError(path, "geometry.edges", f"must be a list of edge names (strings), got {edge_names!r}")
     g.get("map", str, default="plane", choices=("plane", "polar", "cylinder", "sphere", "linear"))
     if out["geometry"]["map"] in ("cylinder", "sphere"):
         g.get("radius", float, required=True, check=positive)
