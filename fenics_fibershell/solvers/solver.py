@@ -81,6 +81,14 @@ LINEAR_SOLVERS = {
     "iterative": {"ksp_type": "gmres", "ksp_gmres_restart": 100, "ksp_rtol": 1e-8, "ksp_max_it": 400,
                   "pc_type": "asm", "pc_asm_overlap": 4, "sub_ksp_type": "preonly", "sub_pc_type": "lu",
                   "sub_pc_factor_mat_solver_type": "mumps"},
+    # MUMPS LU of the whole Jacobian on every rank (PCREDUNDANT: each rank gathers the
+    # matrix and factorises it alone), so that a run on 2 ranks repeats to the last digit.
+    # "direct" does not: MUMPS's distributed factorisation and solve are asynchronous and
+    # add up contributions in the order they arrive, which varies from run to run (the
+    # roll-up's Newton iterates differ from the 4th |F| on, by 3e-11; docs/scaling.md,
+    # "Determinism on several ranks").  The factorisation does not scale; N times the memory.
+    "reproducible": {"ksp_type": "preonly", "pc_type": "redundant", "redundant_pc_type": "lu",
+                     "redundant_pc_factor_mat_solver_type": "mumps"},
 }
 
 
@@ -345,8 +353,14 @@ class Newton:
         Reason = PETSc.SNES.ConvergedReason
         if reason == Reason.DIVERGED_LINEAR_SOLVE:
             # MUMPS keeps a failed factorisation's error (INFOG(1) < 0) and PETSc then skips
-            # every later numeric factorisation: without the reset every retry failed too
-            self.snes.getKSP().reset()
+            # every later numeric factorisation: without the reset every retry failed too.
+            # PCREDUNDANT ("reproducible") keeps its failure through a reset: a new PC
+            ksp = self.snes.getKSP()
+            ksp.reset()
+            pc = PETSc.PC().create(ksp.getComm())
+            pc.setOptionsPrefix(ksp.getOptionsPrefix())
+            ksp.setPC(pc)
+            ksp.setFromOptions()
         ok = (reason > 0 and (reason != Reason.CONVERGED_SNORM_RELATIVE or self._at_smallest())
               or reason == Reason.DIVERGED_MAX_IT and self._at_floor()) and np.isfinite(self.snes.getFunctionNorm())
         return ok, its, self.snes.getLinearSolveIterations()
