@@ -6,7 +6,7 @@ import pytest
 
 from fenics_fibershell.studies import bench
 
-pytestmark = pytest.mark.serial
+pytestmark = [pytest.mark.serial, pytest.mark.xdist_group("bench_accuracy")]   # one study, one worker
 
 
 @pytest.fixture(scope="module")

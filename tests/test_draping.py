@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 from scenes import demo_module
 
+pytestmark = pytest.mark.xdist_group("drape_quick")      # one drape, one worker
+
 
 @pytest.fixture(scope="module")
 def quick():

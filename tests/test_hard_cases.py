@@ -114,6 +114,7 @@ def bias_runs():
     return study, {(beta, cells): study.run_case(cells, beta)[0] for beta, cells in ((1e-4, 8), (0.0, 8), (0.0, 16))}
 
 
+@pytest.mark.xdist_group("bias_runs")      # one set of runs, one worker
 def test_bias_extension_converges_at_every_step_without_nan(bias_runs):
     _, runs = bias_runs
     for key, r in runs.items():
@@ -124,6 +125,7 @@ def test_bias_extension_converges_at_every_step_without_nan(bias_runs):
             assert len(r["steps"]) == 16, (key, r["steps"])
 
 
+@pytest.mark.xdist_group("bias_runs")      # one set of runs, one worker
 def test_bias_extension_with_stiff_extensible_fibres(bias_runs):
     """eps_L / eps_a = 1e4 instead of the constraint, no in-plane bending: Newton
     converges at every step without a cut, the three zones form, and the central
@@ -141,6 +143,7 @@ def test_bias_extension_with_stiff_extensible_fibres(bias_runs):
         assert abs(abs(step["A"]) / step["pin_jointed"] - 1) < 0.02, step
 
 
+@pytest.mark.xdist_group("bias_runs")      # one set of runs, one worker
 def test_bias_extension_three_zones_and_the_pin_jointed_net(bias_runs):
     """Zones A, B, C shear by gamma, gamma/2 and 0.  Without in-plane bending the
     crossed cells' edges run along the zone boundaries, the net lies in the
@@ -164,6 +167,7 @@ def test_bias_extension_three_zones_and_the_pin_jointed_net(bias_runs):
         assert max(z["max"] for z in r["stretch"].values()) < 1e-3, r["stretch"]
 
 
+@pytest.mark.xdist_group("bias_runs")      # one set of runs, one worker
 def test_bias_extension_transition_width(bias_runs):
     """In-plane bending beta_g = 1e-4 gives the A-B boundary a width of its own,
     0.225 of the sheet width on 8 x 16 (0.19 and 0.18 on 12 x 24 and 16 x 32,

@@ -7,7 +7,7 @@ import pytest
 
 from fenics_fibershell.studies import scaling
 
-pytestmark = pytest.mark.serial
+pytestmark = [pytest.mark.serial, pytest.mark.xdist_group("bench_scale")]      # one study, one worker
 
 
 @pytest.fixture(scope="module")
