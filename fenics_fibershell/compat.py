@@ -434,12 +434,7 @@ def dirichlet_bc(V, component: int, dofs, value_function):
 
 # FFCx waits only 10 s for a module another process is compiling into the same
 # cache before it gives up (TimeoutError); the largest shell kernels take a minute.
-# FIBERSHELL_CFLAGS replaces DOLFINx's C flags (-O2 -g0) for the kernels: the test
-# suite compiles at -O0 (gcc five times faster on the shell kernels, the same C and,
-# with no fast-math, the same IEEE operations: tests/test_jit.py compares them).  The
-# flags enter the cache key, so runs with other flags never pick these kernels up.
-JIT_PARAMS = {"timeout": 900, **({"cffi_extra_compile_args": os.environ["FIBERSHELL_CFLAGS"].split()}
-                                  if os.environ.get("FIBERSHELL_CFLAGS") else {})}
+JIT_PARAMS = {"timeout": 900}
 
 def _warnings_only(record) -> bool:
     return record.levelno >= logging.WARNING

@@ -1,17 +1,10 @@
 import logging
-import os
 
 import numpy as np
 import pytest
 from mpi4py import MPI
 
-# The suite's kernels at -O0: gcc five times faster on the shell kernels than at
-# DOLFINx's -O2, bit for bit the same numbers (tests/test_jit.py).  Before compat is
-# imported; the runs and demos the tests start inherit it.  FIBERSHELL_CFLAGS= (empty)
-# tests the production flags.
-os.environ.setdefault("FIBERSHELL_CFLAGS", "-O0 -g0")
-
-from fenics_fibershell import compat  # noqa: E402
+from fenics_fibershell import compat
 
 logging.getLogger().setLevel(logging.WARNING)   # cffi build chatter at JIT time
 compat.initialise()

@@ -8,7 +8,6 @@ there with bash, in order.  A command with ``||`` is one the guide expects to fa
 every other ``--out DIR`` must end with ``"status": "ok"``.
 """
 import json
-import os
 import re
 import subprocess
 import sys

@@ -51,33 +51,3 @@ def test_a_serial_run_compiles_in_forked_workers_into_the_shared_cache(tmp_path)
     assert [c for _, c in jit.fill_cache(forms, comm, {"cache_dir": cache}, workers=2)] == [False] * 3
     values = [compat.assemble_scalar(compat.compile_expanded(f, {"cache_dir": cache})) for f in forms]
     assert values == pytest.approx([1 / 2, 1 / 3, 1 / 4], rel=1e-14)
-
-
-@pytest.mark.serial
-def test_the_suites_kernel_flags_give_the_production_numbers_to_round_off():
-    """The test suite compiles its kernels at ``-O0`` (``FIBERSHELL_CFLAGS``, set in
-    conftest.py); users run DOLFINx's ``-O2``.  Both compile the same C without
-    fast-math; the residual and the tangent of the bending terms (``x_,ab``, edge
-    terms, square roots) at a random deformed state differ by round-off only
-    (measured 1.6e-15 and 1.5e-15 relative, in 69 of 84 entries: -O2 evaluates some
-    powers by multiplication, -O0 calls libm's ``pow``)."""
-    import numpy as np
-    from fenics_fibershell.run.model import Model
-    from fenics_fibershell.run.scene import load
-    from fenics_fibershell.solvers import solver
-    from fenics_fibershell.studies import verify
-    assembled = {}
-    for flags in (["-O2", "-g0"], ["-O0", "-g0"]):
-        p = Model(load(verify.BENCHMARKS / "pure_bending.toml", {"geometry.cells": [2, 1]}), comm,
-                  log=lambda m: None).problem
-        p.compile(jit_params={"cffi_extra_compile_args": flags})
-        x = compat.petsc_vector(p.state).copy()
-        x.array[:] = 0.05 * np.random.default_rng(7).standard_normal(x.array.size)
-        compat.ghost_update(x)
-        solver.assemble_residual(p, x)
-        solver.assemble_jacobian(p, x)
-        assembled[flags[0]] = (p.b.array.copy(), p.A.copy())
-    (b2, A2), (b0, A0) = assembled["-O2"], assembled["-O0"]
-    assert np.abs(b2).max() > 0 and np.abs(b0 - b2).max() <= 1e-13 * np.abs(b2).max()
-    A0.axpy(-1.0, A2)
-    assert A2.norm() > 0 and A0.norm() <= 1e-13 * A2.norm()

@@ -77,15 +77,24 @@ def test_bad_scene_gives_one_clear_error(tmp_path, label, text, key, message):
     assert err.value.key == key
 
 
-@pytest.mark.parametrize("label,text,key,message", BAD, ids=[b[0] for b in BAD])
-def test_cli_exits_2_with_one_message_and_no_output(tmp_path, capsys, label, text, key, message):
+def cli_error(tmp_path, capsys, text):
+    """``fibershell run`` on the scene ``text``: exit 2, nothing written; ``(scene path,
+    its one line on stderr)``, the line None on ranks other than 0."""
     path = write(tmp_path, text)
     out = shared_dir(tmp_path) / "out"
     assert main(["run", str(path), "--out", str(out)]) == 2
-    if comm.rank == 0:
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and message in err[0] and str(path) in err[0], err
     assert not out.exists()
+    if comm.rank != 0:
+        return path, None
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    return path, err[0]
+
+
+@pytest.mark.parametrize("label,text,key,message", BAD, ids=[b[0] for b in BAD])
+def test_cli_exits_2_with_one_message_and_no_output(tmp_path, capsys, label, text, key, message):
+    path, err = cli_error(tmp_path, capsys, text)
+    assert err is None or (message in err and str(path) in err), err
 
 
 # Directions that pass the file check but vanish on the mesh: on the line x = 1
@@ -257,18 +266,25 @@ def test_cli_solver_failure_exits_1_and_keeps_last_state(tmp_path):
     assert (out / "fields" / "displacement.pvd").is_file()
 
 
+# multipliers, a thin P3 shell, in-plane bending on the polar map; every case runs on
+# 2 ranks against its reference in the suite's MPI stage (test_benchmarks.py)
+VERIFY_UNDER_MPI = ["inextensible", "scordelis_lo", "annulus_nominal_polar"]
+
+
 @pytest.mark.serial
 def test_verify_under_mpi_matches_serial(tmp_path):
-    """`mpirun -n 2 fibershell verify` passes every case and reproduces the serial outputs to 1e-8."""
+    """`mpirun -n 2 fibershell verify --case ...` passes and reproduces the serial outputs to 1e-8."""
     from fenics_fibershell.studies.timing import MPIRUN, fresh_mpi_env
     files = {}
+    cases = [arg for name in VERIFY_UNDER_MPI for arg in ("--case", name)]
     for label, prefix in (("serial", []), ("mpi", [*MPIRUN, "2"])):
         files[label] = tmp_path / f"{label}.json"
-        cmd = [*prefix, sys.executable, "-m", "fenics_fibershell.cli", "verify", "--json", str(files[label])]
+        cmd = [*prefix, sys.executable, "-m", "fenics_fibershell.cli", "verify", "--json", str(files[label]), *cases]
         run = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=fresh_mpi_env())
         assert run.returncode == 0, run.stdout + run.stderr
     serial, mpi = (json.loads(files[k].read_text())["cases"] for k in ("serial", "mpi"))
-    assert [c["case"] for c in serial] == [c["case"] for c in mpi] == [c.name for c in verify.CASES]
+    assert [c["case"] for c in serial] == [c["case"] for c in mpi] == [c.name for c in verify.CASES
+                                                                       if c.name in VERIFY_UNDER_MPI]
     for a, b in zip(serial, mpi):
         for name, values in a["series"].items():
             for x, y in zip(values, b["series"][name]):
@@ -446,13 +462,8 @@ GMSH_BAD = [
 
 @pytest.mark.parametrize("label,text,option,message", GMSH_BAD, ids=[b[0] for b in GMSH_BAD])
 def test_bad_gmsh_option_exits_2_naming_the_option(tmp_path, capsys, label, text, option, message):
-    path = write(tmp_path, text)
-    out = shared_dir(tmp_path) / "out"
-    assert main(["run", str(path), "--out", str(out)]) == 2
-    if comm.rank == 0:
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and f"{path}: geometry.options.{option}: " in err[0] and message in err[0], err
-    assert not out.exists()
+    path, err = cli_error(tmp_path, capsys, text)
+    assert err is None or (f"{path}: geometry.options.{option}: " in err and message in err), err
     with pytest.raises(SceneError) as error:
         load(path)
     assert error.value.key == f"geometry.options.{option}"
