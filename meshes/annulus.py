@@ -22,10 +22,8 @@ def check(inner_radius=1.0, outer_radius=2.0, angle=2 * math.pi, h=0.25, order=2
     return {"inner_radius": inner_radius, "outer_radius": outer_radius, "angle": angle, "h": h, "order": order}
 
 
-def build(gmsh, **options):
-    o = check(**options)
-    inner_radius, outer_radius, angle, h, order = (o[k] for k in
-                                                   ("inner_radius", "outer_radius", "angle", "h", "order"))
+def build(gmsh, inner_radius, outer_radius, angle, h, order):
+    """Mesh the annulus with the options :func:`check` returned."""
     occ = gmsh.model.occ
     if angle >= 2 * math.pi - 1e-12:
         outer = occ.addDisk(0, 0, 0, outer_radius, outer_radius)

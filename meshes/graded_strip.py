@@ -27,9 +27,8 @@ def check(length=10.0, width=1.0, n=32, m=1, ratio=1.08):
     return {"length": length, "width": width, "n": n, "m": m, "ratio": ratio}
 
 
-def build(gmsh, **options):
-    o = check(**options)
-    length, width, n, m, ratio = (o[k] for k in ("length", "width", "n", "m", "ratio"))
+def build(gmsh, length, width, n, m, ratio):
+    """Mesh the strip with the options :func:`check` returned."""
     occ = gmsh.model.occ
     corners = [occ.addPoint(x, y, 0) for x, y in ((0, 0), (length, 0), (length, width), (0, width))]
     lines = [occ.addLine(corners[k], corners[(k + 1) % 4]) for k in range(4)]

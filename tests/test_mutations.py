@@ -29,7 +29,7 @@ import pytest
 from mpi4py import MPI
 
 from fenics_fibershell.run.model import Model
-from fenics_fibershell.run.scene import SceneError, load, toml_value
+from fenics_fibershell.run.scene import SceneError, load, toml_key, toml_value
 
 pytestmark = pytest.mark.serial
 
@@ -42,23 +42,9 @@ UNKNOWN_NAMES = ("nosuch", "warp2", "Top", "cylindre", "matrx", "x y")
 
 
 # --- writing a scene back as TOML -------------------------------------------------
-def _key(k) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else toml_value(k)
-
-
-def _value(v) -> str:
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + " }"
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if isinstance(v, float) and math.isnan(v):
-        return "nan"
-    return toml_value(v)
-
-
 def dumps(data: dict) -> str:
     """``data`` as a TOML document (each top-level value inline)."""
-    return "".join(f"{_key(k)} = {_value(v)}\n" for k, v in data.items())
+    return "".join(f"{toml_key(k)} = {toml_value(v)}\n" for k, v in data.items())
 
 
 # --- mutations ------------------------------------------------------------------

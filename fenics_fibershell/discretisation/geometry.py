@@ -112,7 +112,10 @@ def gmsh_script_options(name: str, options: dict) -> dict:
     """The options of ``meshes/<name>.py`` checked (by its ``check(**options)``,
     which returns them with its defaults filled in, where it has one) before
     gmsh sees them; :class:`MeshError` naming the option at fault."""
-    module = _load_script(name)
+    return _checked_options(_load_script(name), name, options)
+
+
+def _checked_options(module, name: str, options: dict) -> dict:
     check = getattr(module, "check", None)
     taker = check if callable(check) else module.build
     parameters = inspect.signature(taker).parameters
@@ -142,16 +145,13 @@ def from_gmsh_script(name: str, comm: MPI.Comm = MPI.COMM_WORLD, **params):
     ``check(**params)``, which checks them (:func:`gmsh_script_options`).
     Returns ``(mesh, cell_tags, facet_tags, edge names -> facet tags)``.
     """
-    path = MESH_SCRIPTS / f"{name}.py"
-    if not path.is_file():
-        raise MeshError(f"no gmsh script {path}")
-    gmsh_script_options(name, params)       # on every rank: each raises the same error
+    module = _load_script(name)
+    checked = _checked_options(module, name, params)       # on every rank: each raises the same error
 
     def build(gmsh):
-        module = _load_script(name)
         gmsh.model.add(name)
-        module.build(gmsh, **params)
-    return _distribute(build, f"gmsh script {path}", comm)
+        module.build(gmsh, **checked)
+    return _distribute(build, f"gmsh script {MESH_SCRIPTS / f'{name}.py'}", comm)
 
 
 def from_msh_file(path, comm: MPI.Comm = MPI.COMM_WORLD):

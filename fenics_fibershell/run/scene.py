@@ -18,6 +18,7 @@ import ast
 import copy
 import difflib
 import math
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -264,6 +265,11 @@ def parse_overrides(items) -> dict:
     return out
 
 
+def toml_key(key: str) -> str:
+    """``key`` as a TOML key: bare where TOML allows it, else quoted."""
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else toml_value(key)
+
+
 def toml_value(value) -> str:
     """``value`` (number, bool, string, list, table) as TOML text: the inverse of
     the parsing in :func:`parse_overrides`, for ``--set KEY=VALUE``."""
@@ -276,7 +282,7 @@ def toml_value(value) -> str:
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
     if isinstance(value, dict):
-        return "{ " + ", ".join(f"{k} = {toml_value(v)}" for k, v in value.items()) + " }"
+        return "{ " + ", ".join(f"{toml_key(k)} = {toml_value(v)}" for k, v in value.items()) + " }"
     raise TypeError(f"no TOML form for {value!r}")
 
 
