@@ -12,7 +12,9 @@ import functools
 import logging
 import os
 import signal
+import sys
 import threading
+import types
 import weakref
 from time import monotonic as _monotonic, sleep as _sleep
 from pathlib import Path
@@ -93,14 +95,25 @@ def gmsh_model_to_mesh(model, comm: MPI.Comm, rank: int = 0):
 _GMSH_MESHERS = ("generate", "setOrder", "optimize", "refine", "recombine")
 
 
+# what gmsh sees as the `signal` module: it may read the handlers but not set them
+_GMSH_SIGNALS = types.SimpleNamespace(signal=lambda signum, handler: signal.getsignal(signum),
+                                      SIGINT=signal.SIGINT, SIG_DFL=signal.SIG_DFL)
+
+
 def _import_gmsh():
-    """The gmsh module, imported without its change to SIGINT: gmsh 4.8 sets it
-    to the default action on import (Ctrl-C then kills at once, and no cleanup
-    runs) until ``gmsh.finalize``, on every rank that imports it."""
-    previous = signal.getsignal(signal.SIGINT)
+    """The gmsh module, kept off the process's signal handlers: gmsh 4.8 sets SIGINT
+    to the default action on import (Ctrl-C then kills at once, and no cleanup runs)
+    and back in ``gmsh.finalize``, and both raise outside the main thread (a test
+    under pytest-xdist with ``-v``)."""
+    if "gmsh" not in sys.modules:
+        real = signal.signal
+        signal.signal = _GMSH_SIGNALS.signal
+        try:
+            import gmsh
+        finally:
+            signal.signal = real
     import gmsh
-    if previous is not None and _in_main_thread() and signal.getsignal(signal.SIGINT) is not previous:
-        signal.signal(signal.SIGINT, previous)
+    gmsh.signal = _GMSH_SIGNALS
     return gmsh
 
 
@@ -301,13 +314,17 @@ def quadrature_expression(expr, mesh, degree: int):
     return dolfinx.fem.Expression(expr, points, jit_params=JIT_PARAMS)
 
 
+def evaluate_expression(expression, mesh) -> np.ndarray:
+    """The compiled ``expression`` of :func:`quadrature_expression` in every local cell,
+    ghosts included: (cells, points x value size), in a quadrature space's dof order."""
+    index_map = mesh.topology.index_map(mesh.topology.dim)
+    return expression.eval(np.arange(index_map.size_local + index_map.num_ghosts, dtype=np.int32))
+
+
 def evaluate_at_points(function, expression) -> None:
     """``function`` (on a :func:`quadrature_space`) = the compiled ``expression`` of
     :func:`quadrature_expression`, in every local cell, ghosts included."""
-    mesh = function.function_space.mesh
-    index_map = mesh.topology.index_map(mesh.topology.dim)
-    cells = np.arange(index_map.size_local + index_map.num_ghosts, dtype=np.int32)
-    function.x.array[:] = expression.eval(cells).reshape(-1)
+    function.x.array[:] = evaluate_expression(expression, function.function_space.mesh).reshape(-1)
 
 
 def interpolate_expression(function, expr) -> None:
@@ -435,6 +452,11 @@ def dirichlet_bc(V, component: int, dofs, value_function):
 # FFCx waits only 10 s for a module another process is compiling into the same
 # cache before it gives up (TimeoutError); the largest shell kernels take a minute.
 JIT_PARAMS = {"timeout": 900}
+# FIBERSHELL_JIT_CFLAGS replaces DOLFINx's gcc flags ("-O2 -g0"; they are part of the
+# cache key).  The test suite compiles at "-O1 -g0": 13% less compile, kernels as
+# exact, if slower (docs/extending.md, "Running the tests").
+if os.environ.get("FIBERSHELL_JIT_CFLAGS"):
+    JIT_PARAMS["cffi_extra_compile_args"] = os.environ["FIBERSHELL_JIT_CFLAGS"].split()
 
 def _warnings_only(record) -> bool:
     return record.levelno >= logging.WARNING

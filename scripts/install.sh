@@ -13,6 +13,7 @@ venv="${FIBERSHELL_VENV:-$here/.venv}"
 # Dockerfile on this script, so edit the list here only.
 packages=(
   python3-dolfinx python3-gmsh python3-pytest python3-pytest-xdist python3-matplotlib python3-scipy python3-sympy
+  python3-meshio
   python3-venv python3-setuptools python3-wheel python3-dev
   gcc make git openmpi-bin libopenblas0-pthread
 )

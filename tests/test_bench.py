@@ -13,7 +13,7 @@ pytestmark = [pytest.mark.serial, pytest.mark.xdist_group("bench_accuracy")]   #
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "accuracy"
     doc = bench.accuracy(out, quick=True, log=lambda m: None, benchmarks=["scordelis_lo"],
-                         cost_meshes=[(4, 4), (8, 8)])
+                         cost_meshes=[(4, 4), (8, 8)], cost_scenes=["scordelis_lo.toml"])
     return out, doc
 
 

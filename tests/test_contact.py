@@ -83,10 +83,11 @@ def test_pressed_sheet_force_balance_and_penetration_against_the_penalty():
     assert abs(math.log10(depths[0] / depths[1]) - 1) < 1e-6
 
 
-def stop_scene(width, boundary=(), stretch=1.0):
+def stop_scene(width, boundary=(), stretch=1.0, tool=None):
     """A rigid plane at g = 1e-3 below the tip of a clamped Koiter strip (L = 1, nu = 0,
     EI = 1 per width 0.1) under the tip load P = 2 t P_c, P_c = 3 EI g / L^3 (per width 0.1);
-    ``stretch`` parametrises the length by x = stretch xi (a linear reference map)."""
+    ``stretch`` parametrises the length by x = stretch xi (a linear reference map);
+    ``tool`` replaces the plane."""
     EI, L, b, g, thickness = 1.0, 1.0, 0.1, 1e-3, 0.01
     Pc = 3 * EI * g / L ** 3
     linear = {} if stretch == 1.0 else {"map": "linear", "matrix": [[stretch, 0], [0, 1], [0, 0]]}
@@ -98,7 +99,7 @@ def stop_scene(width, boundary=(), stretch=1.0):
         "energy": [{"term": "koiter", "E": 12 * EI / (b * thickness ** 3), "nu": 0.0, "thickness": thickness}],
         "boundary": [{"type": "clamped", "edge": "left"},
                      {"type": "traction", "edge": "right", "value": [0, 0, f"-{2 * Pc / b}*t"]}, *boundary],
-        "tools": [{"name": "stop", "shape": "plane", "normal": [0, 0, 1], "position": [0, 0, -g]}],
+        "tools": [tool or {"name": "stop", "shape": "plane", "normal": [0, 0, 1], "position": [0, 0, -g]}],
         "solver": {"steps": 4, "stability_check": False}, "output": {"vtk": False}}), Pc, g
 
 

@@ -478,8 +478,9 @@ def test_each_gmsh_script_checks_its_options_when_called_directly():
         with pytest.raises(geometry.MeshError) as err:
             geometry.from_gmsh_script(name, comm, **options)
         assert err.value.option == option, (name, options, str(err.value))
-    assert sorted(p.stem for p in geometry.MESH_SCRIPTS.glob("*.py")) == ["annulus", "graded_strip"], \
-        "a new gmsh script: add its bad options to GMSH_BAD"
+    assert sorted(p.stem for p in geometry.MESH_SCRIPTS.glob("*.py")) == \
+        ["annulus", "box", "graded_strip", "hemisphere_tools"], \
+        "a new gmsh script: add its bad options to GMSH_BAD, or for a tool's surface to tests/test_mesh_tools.py"
 
 
 def test_good_gmsh_options_still_mesh(tmp_path):

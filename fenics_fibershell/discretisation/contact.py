@@ -44,6 +44,8 @@ import numpy as np
 import ufl
 from ufl import conditional, dot, gt, lt, sqrt
 
+from fenics_fibershell import compat
+
 # `penalty = "auto"`: eps = PENALTY_FACTOR (k_m / h^2 + k_b / h^4), k_m and k_b the
 # scene's membrane (force/length) and bending (force x length) moduli and h the
 # mean cell size (docs/contact.md).
@@ -108,15 +110,85 @@ def torus(x, c, axis, radius, minor_radius):
     return distance - minor_radius, normal
 
 
-SHAPES = ("plane", "sphere", "cylinder", "torus")
+SHAPES = ("plane", "sphere", "cylinder", "torus", "mesh")
 
 
-def signed_distance(spec: dict, x, c):
+class SampledDistance:
+    """The signed distance of a tool given as a surface mesh (:mod:`surface`) at the
+    quadrature points of the contact forms, as data the forms read.
+
+    :meth:`refresh` evaluates the tricubic field at the lookup points ``y = x - c``
+    (the current position less the tool's reference point) into one quadrature
+    function holding ``phi``, ``grad phi``, the Hessian and ``y`` itself.  The forms
+    see the second-order Taylor expansion about ``y``,
+
+        phi(x) = phi(y) + g . r + r . H r / 2,   grad phi(x) = g + H r,   r = (x - c) - y,
+
+    equal to the field at the sampled state with its exact first and second
+    derivatives there, so the residual is the field's and UFL's tangent the exact
+    one.  Neither moving the tool nor re-sampling it recompiles anything."""
+
+    SIZE = 13          # phi, grad phi (3), Hessian (6: 00 11 22 01 02 12), y (3)
+
+    def __init__(self, field, mesh, degree: int, lookup):
+        self.field, self.mesh, self.degree, self.lookup = field, mesh, degree, lookup
+        self.data = compat.function(compat.quadrature_space(mesh, degree, self.SIZE), "tool_distance")
+        self._expression = None         # compiled with the forms (compile)
+        self._nodal = {}                # Lagrange degree -> (data on the nodes, lookup there) for outputs
+
+    def ufl(self, x, c, data=None):
+        """``(phi, grad phi)`` at ``x`` for reference point ``c`` (UFL), from ``data``
+        (default: the quadrature data)."""
+        d = self.data if data is None else data
+        g = ufl.as_vector([d[1], d[2], d[3]])
+        H = ufl.as_matrix([[d[4], d[7], d[8]], [d[7], d[5], d[9]], [d[8], d[9], d[6]]])
+        r = (x - c) - ufl.as_vector([d[10], d[11], d[12]])
+        return d[0] + dot(g, r) + dot(r, H * r) / 2, g + H * r
+
+    def compile(self) -> None:
+        """The lookup points' expression at the quadrature points (JIT)."""
+        self._expression = compat.quadrature_expression(self.lookup, self.mesh, self.degree)
+
+    def refresh(self) -> None:
+        """Evaluate the field at the present lookup points (every local cell, ghosts included)."""
+        if self._expression is None:
+            self.compile()
+        self.data.x.array[:] = self._values(compat.evaluate_expression(self._expression, self.mesh))
+        for data, lookup in self._nodal.values():
+            self._refresh_nodes(data, lookup)
+
+    def _values(self, y) -> np.ndarray:
+        y = np.asarray(y).reshape(-1, 3)
+        phi, g, H = self.field.evaluate(y)
+        hessian = H[:, [0, 1, 2, 0, 0, 1], [0, 1, 2, 1, 2, 2]]
+        return np.column_stack([phi, g, hessian, y]).reshape(-1)
+
+    def at_nodes(self, expression, degree: int):
+        """``expression`` (UFL, on the quadrature data) with the data on the nodes of the
+        degree-``degree`` Lagrange space instead, so that it can be interpolated there
+        (the outputs' contact fields); refreshed with the quadrature data."""
+        if degree not in self._nodal:
+            data = compat.function(compat.vector_space(self.mesh, degree, self.SIZE), "tool_distance_nodes")
+            lookup = compat.function(compat.vector_space(self.mesh, degree))
+            self._nodal[degree] = (data, (lookup, compat.interpolation_expression(self.lookup, lookup.function_space)))
+            self._refresh_nodes(*self._nodal[degree])
+        return ufl.replace(expression, {self.data: self._nodal[degree][0]})
+
+    def _refresh_nodes(self, data, lookup) -> None:
+        function, expression = lookup
+        function.interpolate(expression)
+        data.x.array[:] = self._values(function.x.array)
+
+
+def signed_distance(spec: dict, x, c, sampled: SampledDistance | None = None):
     """``(phi, grad phi, where)`` of the scene's tool table ``spec`` (validated) at
     reference point ``c``: ``where`` is the UFL condition of the tool's extent, or None.
-    ``side = "inside"`` keeps the sheet inside the surface instead (a cup die)."""
+    ``side = "inside"`` keeps the sheet inside the surface instead (a cup die).  A
+    ``mesh`` tool reads its ``sampled`` distance."""
     shape, where = spec["shape"], None
-    if shape == "plane":
+    if shape == "mesh":
+        phi, grad = sampled.ufl(x, c)
+    elif shape == "plane":
         normal = ufl.as_vector(_unit(spec["normal"]))
         (phi, grad), where = plane(x, c, normal), annulus(x, c, normal, spec["hole_radius"], spec["outer_radius"])
     elif shape == "sphere":
@@ -166,15 +238,18 @@ class Tool:
     friction: object = 0.0          # mu (a Constant, with friction)
     regularisation: object = 0.0    # delta (length; a Constant, with friction)
     drive: "ForceDrive | None" = None   # a tool moved by a prescribed force
+    sampled: SampledDistance | None = None   # a mesh tool's distance data
 
     @classmethod
-    def from_scene(cls, spec: dict, x, position, penalty, smoothing, history=None, friction=0.0, regularisation=0.0):
+    def from_scene(cls, spec: dict, x, position, penalty, smoothing, history=None, friction=0.0, regularisation=0.0,
+                   sampled=None):
         """The tool of scene table ``spec`` acting on ``x`` (the current position), with
         reference point ``position`` (a UFL 3-vector of ``t``), ``penalty`` and ``smoothing``;
         with ``spec["friction"] > 0``, ``history = (x_n, position_n)`` at the last converged
         step, the coefficient ``friction`` and the slip ``regularisation`` delta (length),
-        Constants (or floats), so that neither the mesh nor ``mu`` recompiles the form."""
-        phi, normal, where = signed_distance(spec, x, position)
+        Constants (or floats), so that neither the mesh nor ``mu`` recompiles the form.
+        A ``mesh`` tool reads the distance data ``sampled`` (:class:`SampledDistance`)."""
+        phi, normal, where = signed_distance(spec, x, position, sampled)
         direction = cls.direction_of(spec)
         slip = None
         if spec["friction"] > 0.0:
@@ -182,7 +257,7 @@ class Tool:
             relative = (x - x_n) - (position - position_n)
             slip = relative - dot(relative, normal) * normal
         return cls(spec["name"], spec["offset"] - phi, normal, where, penalty, smoothing, direction, spec["offset"],
-                   slip, friction, regularisation)
+                   slip, friction, regularisation, sampled=sampled)
 
     @staticmethod
     def direction_of(spec: dict) -> np.ndarray:
@@ -202,6 +277,16 @@ class Tool:
             return None
         return -self.friction * self.force_density * self.slip / sqrt(dot(self.slip, self.slip)
                                                                         + self.regularisation ** 2)
+
+    def refresh(self) -> None:
+        """A mesh tool's distance data at the present state (nothing for an analytic tool)."""
+        if self.sampled is not None:
+            self.sampled.refresh()
+
+    def at_nodes(self, expression, degree: int):
+        """``expression`` of this tool ready to interpolate into a degree-``degree``
+        Lagrange space (a mesh tool's reads its data on the nodes)."""
+        return expression if self.sampled is None else self.sampled.at_nodes(expression, degree)
 
     def _present(self, value):
         return value if self.where is None else conditional(self.where, value, 0.0)

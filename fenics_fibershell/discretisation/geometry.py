@@ -137,6 +137,12 @@ def _checked_options(module, name: str, options: dict) -> dict:
         raise MeshError(f"meshes/{name}.py: {e}") from None
 
 
+def checked_script(name: str, options: dict) -> tuple:
+    """``(module, checked options)`` of ``meshes/<name>.py`` (:func:`gmsh_script_options`)."""
+    module = _load_script(name)
+    return module, _checked_options(module, name, options)
+
+
 def from_gmsh_script(name: str, comm: MPI.Comm = MPI.COMM_WORLD, **params):
     """Build the parameter mesh of ``meshes/<name>.py`` on rank 0 and distribute it.
 
@@ -145,8 +151,7 @@ def from_gmsh_script(name: str, comm: MPI.Comm = MPI.COMM_WORLD, **params):
     ``check(**params)``, which checks them (:func:`gmsh_script_options`).
     Returns ``(mesh, cell_tags, facet_tags, edge names -> facet tags)``.
     """
-    module = _load_script(name)
-    checked = _checked_options(module, name, params)       # on every rank: each raises the same error
+    module, checked = checked_script(name, params)       # on every rank: each raises the same error
 
     def build(gmsh):
         gmsh.model.add(name)

@@ -40,6 +40,7 @@ class Timings:
     jit_load: float = 0.0
     assembly: float = 0.0
     solve: float = 0.0
+    tool_distance: float = 0.0     # the mesh tools' distance queries (part of `assembly`)
     jit_per_form: dict = field(default_factory=dict)   # compile or cache lookup per form (on its rank)
     jit_compiled: list = field(default_factory=list)   # forms not found in the JIT cache
 
@@ -149,6 +150,13 @@ class ShellProblem:
         """A rigid tool (:class:`contact.Tool`): its contact energy joins the total
         potential as a residual and Jacobian form of its own."""
         self.tools.append(tool)
+
+    def refresh_tools(self) -> None:
+        """The mesh tools' distance data at the present state (:class:`contact.SampledDistance`)."""
+        start = time.perf_counter()
+        for tool in self.tools:
+            tool.refresh()
+        self.timings.tool_distance += time.perf_counter() - start
 
     @property
     def driven_tools(self) -> list:
@@ -419,6 +427,12 @@ class ShellProblem:
             start_points = time.perf_counter()
             self.strain_points.compile()
             self.timings.jit_per_form["strain points"] = time.perf_counter() - start_points
+        for tool in self.tools:
+            if tool.sampled is not None:
+                start_points = time.perf_counter()
+                tool.sampled.compile()
+                self.timings.jit_per_form[f"distance lookup[{tool.name}]"] = time.perf_counter() - start_points
+        self.refresh_tools()
         self.timings.jit_load = time.perf_counter() - load
         self.timings.jit = time.perf_counter() - start
         self.A = compat.create_matrix(self._pattern_form(jit_params))

@@ -50,10 +50,11 @@ def contact_fields(model) -> list:
     p, out = model.problem, []
     S = compat.scalar_space(model.mesh, p.degree)
     for tool in p.tools:
+        tool.refresh()
         for name, e in ((f"contact_pressure[{tool.name}]", tool.force_density / model.kin.J),
                         (f"gap[{tool.name}]", -tool.penetration)):
             fn = compat.function(S, name)
-            compat.interpolate_expression(fn, e)
+            compat.interpolate_expression(fn, tool.at_nodes(e, p.degree))
             out.append(fn)
     return out
 

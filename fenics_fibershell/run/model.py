@@ -16,8 +16,9 @@ import ufl
 from mpi4py import MPI
 
 from fenics_fibershell import compat
-from fenics_fibershell.discretisation import geometry
-from fenics_fibershell.discretisation.contact import PENALTY_FACTOR, SLIP_REGULARISATION, ForceDrive, Tool
+from fenics_fibershell.discretisation import geometry, surface
+from fenics_fibershell.discretisation.contact import (PENALTY_FACTOR, SLIP_REGULARISATION, ForceDrive,
+                                                     SampledDistance, Tool)
 from fenics_fibershell.discretisation.problem import ShellProblem
 from fenics_fibershell.run.outputs import Outputs
 from fenics_fibershell.run.scene import EDGE_COMPONENTS, Expressions, Scene, SceneError
@@ -269,13 +270,30 @@ class Model:
                 regularisation = (SLIP_REGULARISATION * h if spec["slip_regularisation"] == "auto"
                                   else spec["slip_regularisation"])
                 friction = compat.constant(self.mesh, spec["friction"])
+            sampled = self._sampled_distance(k, spec, position) if spec["shape"] == "mesh" else None
             tool = Tool.from_scene(spec, self.kin.current.x, position, compat.constant(self.mesh, penalty), smoothing,
-                                   history, friction, compat.constant(self.mesh, regularisation))
+                                   history, friction, compat.constant(self.mesh, regularisation), sampled)
             tool.drive = drive
             p.add_tool(tool)
             settings[spec["name"]] = {"penalty": penalty, "smoothing": smoothing, "cell_size": h,
                                       "friction": spec["friction"], "slip_regularisation": regularisation}
+            if sampled is not None:
+                settings[spec["name"]]["surface"] = sampled.field.summary
         return settings
+
+    def _sampled_distance(self, k, spec, position):
+        """A ``mesh`` tool's surface read, checked and sampled (:mod:`surface`) on every
+        rank, answered at the contact forms' quadrature points (:class:`SampledDistance`)."""
+        try:
+            mould = surface.Surface.load(spec["file"], self.scene.path.parent, spec.get("options", {}), spec["scale"])
+            mould.check(closed=spec["side"] == "inside")
+            spacing = surface.auto_spacing(mould) if spec["spacing"] == "auto" else spec["spacing"]
+            band = surface.BAND_SPACINGS * spacing if spec["band"] == "auto" else spec["band"]
+            field = surface.DistanceField.sample(mould, spacing, band)
+        except surface.SurfaceError as e:
+            raise SceneError(self.scene.path, f"tools[{k}].file", str(e)) from None
+        p = self.problem
+        return SampledDistance(field, self.mesh, p.quadrature_degree, self.kin.current.x - position)
 
     def _quantity(self, name):
         kin = self.kin

@@ -119,7 +119,8 @@ class Outputs:
                                for n, (force, area) in self.tool_forms.items()}
         if p.tools:
             self._depth = compat.function(compat.scalar_space(p.mesh, p.degree))
-            self._depth_expressions = {t.name: compat.interpolation_expression(t.depth, self._depth.function_space)
+            self._depth_expressions = {t.name: compat.interpolation_expression(t.at_nodes(t.depth, p.degree),
+                                                                               self._depth.function_space)
                                        for t in p.tools}
 
     def tool(self, tool) -> dict:
@@ -127,6 +128,7 @@ class Outputs:
         tool's direction, contact area (current, where ``d > 0``) and the largest
         penetration at the nodes (length), at the current state."""
         force, area = self.compiled_tools[tool.name]
+        tool.refresh()
         F = [0.0 if f is None else compat.assemble_scalar(f) for f in force]    # None: zero by symmetry
         compat.interpolate_expression(self._depth, self._depth_expressions[tool.name])
         depth = self.problem.mesh.comm.allreduce(float(np.max(self._depth.x.array, initial=0.0)), op=MPI.MAX)

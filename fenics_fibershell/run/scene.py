@@ -425,6 +425,10 @@ def _tools(path, top, expr) -> list:
             outer = tool.constant("outer_radius", expr, positive)
             if outer is not None and outer <= to["hole_radius"]:
                 raise SceneError(path, f"tools[{k}].outer_radius", f"must exceed hole_radius = {to['hole_radius']}")
+        elif shape == "mesh":
+            _tool_surface(path, k, tool, positive)
+            if "axis" in raw_t:
+                direction("axis")
         else:
             tool.constant("radius", expr, positive, required=True)
             if shape != "sphere" or "axis" in raw_t:
@@ -448,6 +452,36 @@ def _tools(path, top, expr) -> list:
         to["slip_regularisation"] = slip if slip == "auto" else float(slip)
         out.append(tool.finish())
     return out
+
+
+def _tool_surface(path, k, tool, positive) -> None:
+    """The keys of a tool given as a surface mesh (:mod:`surface`): ``file`` (STL, OBJ or
+    gmsh ``.msh``, relative to the scene, or ``gmsh:<script in meshes/>`` with its
+    ``options``), ``scale`` of its coordinates, and the distance grid's ``spacing`` and
+    ``band`` (lengths, or ``"auto"``).  The surface itself is checked when the model is built."""
+    from fenics_fibershell.discretisation.surface import FORMATS
+    source = tool.get("file", str, required=True)
+    if source.startswith("gmsh:"):
+        from fenics_fibershell.discretisation.geometry import MESH_SCRIPTS, MeshError, gmsh_script_options
+        if not (MESH_SCRIPTS / f"{source[5:]}.py").is_file():
+            raise SceneError(path, f"tools[{k}].file", f"no gmsh script {MESH_SCRIPTS / (source[5:] + '.py')}")
+        try:
+            gmsh_script_options(source[5:], tool.get("options", dict, default={}))
+        except MeshError as e:
+            raise SceneError(path, f"tools[{k}].options" + (f".{e.option}" if e.option else ""), str(e)) from None
+    else:
+        file = (path.parent / source).resolve()
+        if file.suffix.lower() not in FORMATS:
+            raise SceneError(path, f"tools[{k}].file", f"must be a {', '.join(FORMATS)} file or 'gmsh:<script in "
+                             f"meshes/>', got {source!r}")
+        if not file.is_file():
+            raise SceneError(path, f"tools[{k}].file", f"no surface file {file}")
+    tool.get("scale", float, default=1.0, check=positive)
+    for key in ("spacing", "band"):
+        value = tool.get(key, (int, float, str), default="auto", check=positive)
+        if isinstance(value, str) and value != "auto":
+            raise SceneError(path, f"tools[{k}].{key}", f"must be a length or \"auto\", got {value!r}")
+        tool.out[key] = value if value == "auto" else float(value)
 
 
 def _dynamics(path, top, expr, raw, out) -> dict:

@@ -187,7 +187,8 @@ class Simulation:
             "timings_s": {"mesh": t.mesh, "jit": t.jit, "jit_cold": t.jit_cold, "jit_warm": t.jit_warm,
                           "jit_fill": t.jit_fill, "jit_load": t.jit_load,
                           "jit_per_form": t.jit_per_form, "jit_compiled_forms": t.jit_compiled,
-                          "assembly": t.assembly, "linear_solve": t.solve, "total": seconds + t.mesh},
+                          "assembly": t.assembly, "tool_distance": t.tool_distance, "linear_solve": t.solve,
+                          "total": seconds + t.mesh},
             "peak_memory_mib": peak_memory_mib(self.comm),
             "versions": compat.library_versions(),
         }

@@ -101,6 +101,7 @@ def _set_state(problem, x) -> None:
     compat.assign_vector(problem.state, x)
     if problem.anchor_follows:
         compat.assign_vector(problem.anchor, x)
+    problem.refresh_tools()
 
 
 def assemble_residual(problem, x) -> None:

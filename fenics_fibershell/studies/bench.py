@@ -351,10 +351,13 @@ def unused_effect(work: Path, log=say) -> list:
 COST_MESHES = {"quick": [(8, 8), (16, 16), (32, 32)], "full": [(8, 8), (16, 16), (32, 32), (48, 48), (64, 64)]}
 
 
-def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None) -> dict:
+COST_SCENES = ("scordelis_lo.toml", "full_model.toml")
+
+
+def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None, cost_scenes=COST_SCENES) -> dict:
     """Run the sweep, the unused-effect and the iteration-cost studies; write the
-    JSON, plots and summary to ``out``.  ``benchmarks`` (names) and ``cost_meshes``
-    narrow the study (tests)."""
+    JSON, plots and summary to ``out``.  ``benchmarks`` (names), ``cost_meshes`` and
+    ``cost_scenes`` narrow the study (tests)."""
     sweep = Sweep(quick=quick, variants=dict(QUICK_VARIANTS if quick else FULL_VARIANTS), benchmarks=benchmarks)
     runs, jit = [], {}
     started = time.perf_counter()
@@ -378,7 +381,7 @@ def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None)
         warm = sorted(entry.pop("warm"))
         entry["warm_s"] = warm[len(warm) // 2] if warm else math.nan
     cost = []
-    for scene_name in ("scordelis_lo.toml", "full_model.toml"):
+    for scene_name in cost_scenes:
         for cells in cost_meshes or COST_MESHES["quick" if quick else "full"]:
             cost.append(iteration_cost(scene_name, cells))
             c = cost[-1]

@@ -1,0 +1,194 @@
+"""Tools given as surface meshes (:mod:`surface`, :class:`contact.SampledDistance`):
+the sampled distance against the analytic one, the contact results against the
+analytic tools', ``side = "inside"``, and bad surfaces named in one line."""
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mpi4py import MPI
+
+from fenics_fibershell.discretisation.surface import DistanceField, Surface, SurfaceError
+from fenics_fibershell.run import fields
+from fenics_fibershell.run.simulation import Simulation
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_contact import pressed_sheet, stop_scene          # noqa: E402  (the analytic tools' scenes)
+from test_scene_and_cli import cli_error, shared_dir        # noqa: E402
+
+comm = MPI.COMM_WORLD
+
+
+def sphere(h):
+    return Surface.from_gmsh_script("hemisphere_tools", {"part": "punch", "h": h})
+
+
+def test_sampled_distance_of_a_sphere_converges_at_second_order():
+    """The unit sphere triangulated at h and sampled at the median edge: the distance
+    within 0.05 of the sphere errs by the facets' chord, O(h^2) (measured 7.8e-3,
+    2.3e-3 at h = 0.2, 0.1: 0.19 h^2 and 0.23 h^2), and the normal by O(h) (2.8e-2,
+    1.2e-2).  Gradient and Hessian are the field's own derivatives (central
+    differences, 1e-6)."""
+    rng = np.random.default_rng(0)
+    directions = rng.normal(size=(2000, 3))
+    directions /= np.linalg.norm(directions, axis=1)[:, None]
+    radii = 1.0 + rng.uniform(-0.05, 0.05, len(directions))
+    points = directions * radii[:, None]
+    errors = []
+    for h in (0.2, 0.1):
+        surface = sphere(h)
+        surface.check(closed=True)
+        spacing = float(np.median(surface.edge_lengths))
+        field = DistanceField.sample(surface, spacing, 4 * spacing)
+        phi, grad, hessian = field.evaluate(points)
+        errors.append((np.abs(phi - (radii - 1.0)).max(), np.linalg.norm(grad - directions, axis=1).max()))
+        assert errors[-1][0] < 0.3 * h ** 2 and errors[-1][1] < 0.2 * h, (h, errors[-1])
+        step = 1e-6
+        for i in range(3):
+            shift = np.zeros(3)
+            shift[i] = step
+            up, down = field.evaluate(points[:20] + shift), field.evaluate(points[:20] - shift)
+            assert np.allclose((up[0] - down[0]) / (2 * step), grad[:20, i], atol=1e-6)
+            assert np.allclose((up[1] - down[1]) / (2 * step), hessian[:20, :, i], atol=1e-5)
+    order = math.log2(errors[0][0] / errors[1][0])
+    assert 1.5 < order < 2.5, errors
+    # far inside and far outside: the clamped band, signed
+    phi, _, _ = field.evaluate(np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.8]]))
+    assert phi[0] == pytest.approx(-field.band) and phi[1] == pytest.approx(field.band)
+
+
+def test_a_flat_face_is_reproduced_exactly():
+    """The quasi-interpolant reproduces cubics: near a box's top face, farther than 3
+    spacings (its reach) from the edges and from the mid-plane where the distance
+    inside folds, the field is the height to round-off."""
+    surface = Surface.from_gmsh_script("box", {"corner": [-1, -1, -1], "opposite": [2, 2, 0], "h": 0.1})
+    field = DistanceField.sample(surface, 0.1, 0.4)
+    rng = np.random.default_rng(1)
+    points = np.column_stack([rng.uniform(0, 1, 200), rng.uniform(0, 1, 200), rng.uniform(-0.15, 0.1, 200)])
+    phi, grad, hessian = field.evaluate(points)
+    assert np.abs(phi - points[:, 2]).max() < 1e-12
+    assert np.abs(grad - [0, 0, 1]).max() < 1e-12 and np.abs(hessian).max() < 1e-10
+
+
+BOX = {"name": "floor", "shape": "mesh", "file": "gmsh:box", "axis": [0, 0, 1],
+       "options": {"corner": [-1, -1, -1], "opposite": [2, 2, 1e-6], "h": 0.125}}
+
+
+@pytest.mark.parametrize("penalty", [1e3, 1e4])
+def test_sheet_pressed_onto_a_meshed_box(penalty):
+    """As onto the analytic plane (tests/test_contact.py): the box carries the whole
+    load, its pressure is the applied one at every node and the penetration p / eps,
+    each to 1e-8; the flat face is exact, so nothing is lost to the facets."""
+    p = 2.0
+    sim = Simulation(pressed_sheet(p, penalty, [{**BOX, "penalty": penalty}]), comm, log=lambda m: None)
+    result = sim.run()
+    assert result["status"] == "ok"
+    floor = result["tools"]["floor"]
+    assert abs(floor["force"][2] / p - 1) < 1e-8 and abs(floor["force"][0]) < 1e-8 * p
+    assert abs(floor["area"] - 1) < 1e-8
+    pressure = fields.contact_fields(sim.model)[0].x.array
+    assert np.max(np.abs(pressure / p - 1)) < 1e-8
+    assert abs(floor["max_penetration"] / (p / penalty) - 1) < 1e-8
+    assert floor["surface"]["closed"] and floor["surface"]["grid_spacing"] == pytest.approx(0.125)
+    assert result["timings_s"]["tool_distance"] > 0
+
+
+@pytest.mark.parametrize("kind", ["plane", "mesh"])
+def test_a_sheet_inside_its_tool(kind):
+    """``side = "inside"``: the sheet held inside the tool, pressed onto its floor.  The
+    analytic plane with its normal down, and the inside of a closed box, each with its
+    floor at z = 1e-6 (so that the sheet starts in contact), carry p x area to 1e-8."""
+    p, penalty = 2.0, 1e3
+    tool = {"name": "cup", "side": "inside", "penalty": penalty, "axis": [0, 0, 1]}
+    if kind == "plane":
+        tool.update(shape="plane", normal=[0, 0, -1], position=[0, 0, 1e-6])
+        del tool["axis"]
+    else:
+        tool.update(shape="mesh", file="gmsh:box", options={"corner": [-1, -1, 1e-6], "opposite": [2, 2, 1], "h": 0.125})
+    result = Simulation(pressed_sheet(p, penalty, [tool]), comm, log=lambda m: None).run()
+    assert result["status"] == "ok"
+    cup = result["tools"]["cup"]
+    assert abs(cup["force"][2] / p - 1) < 1e-8 and abs(cup["max_penetration"] / (p / penalty) - 1) < 1e-8
+
+
+def test_cantilever_onto_a_meshed_stop():
+    """The stop of tests/test_contact.py as the top face of a meshed box: no force until
+    P_c, then R = P - P_c (1e-3), and the force equals the analytic stop's to the solver
+    tolerance (1e-6; measured 5.3e-8 on 2 ranks)."""
+    analytic, Pc, g = stop_scene(0.1)
+    meshed, _, _ = stop_scene(0.1, tool={"name": "stop", "shape": "mesh", "file": "gmsh:box", "axis": [0, 0, 1],
+                                         "options": {"corner": [-1, -1, -1], "opposite": [2, 1.1, -g], "h": 0.1}})
+    results = [Simulation(scene, log=lambda m: None).run() for scene in (analytic, meshed)]
+    series = dict(zip(results[1]["series"]["t"], results[1]["series"]["stop.force"]))
+    assert series[0.25] == 0.0 and series[0.5] == 0.0
+    assert abs(series[1.0] / Pc - 1) < 1e-3
+    assert abs(results[1]["tools"]["stop"]["force"][2] / results[0]["tools"]["stop"]["force"][2] - 1) < 1e-6
+
+
+def _stl(path, points, triangles):
+    """An STL file of ``triangles`` (written on rank 0)."""
+    import meshio
+    if comm.rank == 0:
+        meshio.write_points_cells(str(path), np.asarray(points, float), [("triangle", np.asarray(triangles))])
+    comm.barrier()
+
+
+SQUARE = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
+TETRAHEDRON = [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]]
+OUTWARD = [[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]]
+
+
+def test_the_tetrahedron_passes_the_checks():
+    """The reference for the bad surfaces below: a closed, outward-oriented tetrahedron."""
+    surface = Surface(np.array(TETRAHEDRON, float), np.array(OUTWARD))
+    surface.check(closed=True)
+    assert surface.volume == pytest.approx(1 / 6)
+
+
+SCENE = """title = "sheet on a mesh tool"
+[geometry]
+mesh = "rectangle"
+corners = [[0.0, 0.0], [1.0, 1.0]]
+cells = [2, 2]
+[[energy]]
+term = "koiter"
+E = 1000.0
+nu = 0.3
+thickness = 0.01
+[loads]
+pressure = -1.0
+[[tools]]
+name = "mould"
+shape = "mesh"
+"""
+BAD_SURFACES = [
+    ("missing file", 'file = "nowhere.stl"', None, "tools[0].file", "no surface file"),
+    ("unknown format", 'file = "mould.step"', None, "tools[0].file", "must be a .stl, .obj, .msh file"),
+    ("unreadable file", 'file = "mould.stl"', "garbage", "tools[0].file", "cannot be read"),
+    ("open surface inside", 'file = "mould.stl"\nside = "inside"', (SQUARE, [[0, 1, 2], [0, 2, 3]]),
+     "tools[0].file", "not closed"),
+    ("degenerate triangle", 'file = "mould.stl"', (TETRAHEDRON + [[2, 0, 0]], OUTWARD + [[0, 1, 4]]),
+     "tools[0].file", "degenerate"),
+    ("inconsistent normals", 'file = "mould.stl"', (TETRAHEDRON, [[0, 2, 1], [0, 3, 1], [1, 2, 3], [0, 3, 2]]),
+     "tools[0].file", "not consistently oriented"),
+    ("inward normals inside", 'file = "mould.stl"\nside = "inside"', (TETRAHEDRON, [t[::-1] for t in OUTWARD]),
+     "tools[0].file", "point into the body"),
+    ("bad script option", 'file = "gmsh:box"\noptions = { h = -1.0 }', None, "tools[0].options.h", "must be > 0"),
+    ("unknown script", 'file = "gmsh:no_such_tool"', None, "tools[0].file", "no gmsh script"),
+    ("bad spacing", 'file = "gmsh:box"\nspacing = "fine"', None, "tools[0].spacing", "must be a length"),
+]
+
+
+@pytest.mark.parametrize("label,keys,content,key,message", BAD_SURFACES, ids=[b[0] for b in BAD_SURFACES])
+def test_a_bad_surface_exits_2_naming_the_key(tmp_path, capsys, label, keys, content, key, message):
+    directory = shared_dir(tmp_path)
+    if isinstance(content, str):
+        if comm.rank == 0:
+            (directory / "mould.stl").write_text(content)
+        comm.barrier()
+    elif content is not None:
+        _stl(directory / "mould.stl", *content)
+    path, err = cli_error(tmp_path, capsys, SCENE + keys + "\n")
+    assert err is None or (f"{path}: {key}: " in err and message in err), err
+
