@@ -65,12 +65,20 @@ def pressed_sheet(p, penalty, tools=None):
     }, "pressed.toml")
 
 
-def test_pressed_sheet_force_balance_and_penetration_against_the_penalty():
+# the plane as the top face of a meshed box (tools from surface meshes, tests/test_mesh_tools.py)
+MESHED_FLOOR = {"name": "floor", "shape": "mesh", "file": "gmsh:box", "axis": [0, 0, 1],
+                "options": {"corner": [-1, -1, -1], "opposite": [2, 2, 1e-6], "h": 0.125}}
+
+
+@pytest.mark.parametrize("kind", ["plane", "mesh"])
+def test_pressed_sheet_force_balance_and_penetration_against_the_penalty(kind):
     """The plane carries the whole load (1e-8), its pressure equals the applied one
-    at every node, and the uniform penetration is p / eps: it falls as 1/eps."""
+    at every node, and the uniform penetration is p / eps: it falls as 1/eps.  The
+    same for the plane as a meshed box's top face: a flat face is sampled exactly."""
     p, depths = 2.0, []
     for penalty in (1e3, 1e4):
-        sim = Simulation(pressed_sheet(p, penalty), MPI.COMM_WORLD, log=lambda m: None)
+        tools = None if kind == "plane" else [{**MESHED_FLOOR, "penalty": penalty}]
+        sim = Simulation(pressed_sheet(p, penalty, tools), MPI.COMM_WORLD, log=lambda m: None)
         result = sim.run()
         assert result["status"] == "ok"
         floor = result["tools"]["floor"]

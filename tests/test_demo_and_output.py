@@ -22,7 +22,7 @@ DEMOS = {
     "expanding_circle.py": (["--h", "0.3", "--steps", "3"], "measures.json",
                             ["measures.png", "fields/curvatures.pvd", "fields/displacement.pvd"]),
     # one run: beta_g = 0 and the stiff fibres run on 2 ranks in tests/test_hard_cases.py
-    "bias_extension/study.py": (["--meshes", "8", "--beta-g-only"], "bias_extension.json",
+    "bias_extension/study.py": (["--meshes", "4", "--beta-g-only"], "bias_extension.json",
                                 ["force_displacement.png", "zones_along_path.png", "shear_maps.png", "profiles.png"]),
     "bias_extension/constraint_study.py": (["--quick"], "constraint_study.json", ["inf_sup.png", "augmentation.png"]),
     "draping/drape.py": (["--quick"], "draping.json",

@@ -182,6 +182,9 @@ def test_the_guide_shows_what_it_says(guide_run):
     drape, drape2 = result(work, "my_drape"), result(work, "my_drape_2ranks")
     for name in ("displacement.pvd", "fibres.pvd", "contact.pvd", "motion.pvd"):
         assert (work / "results/guide/my_drape/fields" / name).is_file(), name
+    for name in ("displacement", "motion"):       # the array the guide's Warp By Vector names
+        pieces = list((work / "results/guide/my_drape/fields").rglob(f"{name}*.vtu"))
+        assert pieces and all('Name="displacement"' in p.read_text() for p in pieces), name
     assert drape2["ranks"] == 2 and drape["ranks"] == 1
     serial, parallel = (d["tools"]["punch"]["force_along_direction"] for d in (drape, drape2))
     assert serial > 0.0 and abs(parallel - serial) <= 1e-8 * serial, (serial, parallel)

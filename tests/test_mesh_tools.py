@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 from mpi4py import MPI
 
-from fenics_fibershell.discretisation.surface import DistanceField, Surface, SurfaceError
-from fenics_fibershell.run import fields
+from fenics_fibershell.discretisation.surface import DistanceField, Surface
 from fenics_fibershell.run.simulation import Simulation
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -71,29 +70,6 @@ def test_a_flat_face_is_reproduced_exactly():
     assert np.abs(grad - [0, 0, 1]).max() < 1e-12 and np.abs(hessian).max() < 1e-10
 
 
-BOX = {"name": "floor", "shape": "mesh", "file": "gmsh:box", "axis": [0, 0, 1],
-       "options": {"corner": [-1, -1, -1], "opposite": [2, 2, 1e-6], "h": 0.125}}
-
-
-@pytest.mark.parametrize("penalty", [1e3, 1e4])
-def test_sheet_pressed_onto_a_meshed_box(penalty):
-    """As onto the analytic plane (tests/test_contact.py): the box carries the whole
-    load, its pressure is the applied one at every node and the penetration p / eps,
-    each to 1e-8; the flat face is exact, so nothing is lost to the facets."""
-    p = 2.0
-    sim = Simulation(pressed_sheet(p, penalty, [{**BOX, "penalty": penalty}]), comm, log=lambda m: None)
-    result = sim.run()
-    assert result["status"] == "ok"
-    floor = result["tools"]["floor"]
-    assert abs(floor["force"][2] / p - 1) < 1e-8 and abs(floor["force"][0]) < 1e-8 * p
-    assert abs(floor["area"] - 1) < 1e-8
-    pressure = fields.contact_fields(sim.model)[0].x.array
-    assert np.max(np.abs(pressure / p - 1)) < 1e-8
-    assert abs(floor["max_penetration"] / (p / penalty) - 1) < 1e-8
-    assert floor["surface"]["closed"] and floor["surface"]["grid_spacing"] == pytest.approx(0.125)
-    assert result["timings_s"]["tool_distance"] > 0
-
-
 @pytest.mark.parametrize("kind", ["plane", "mesh"])
 def test_a_sheet_inside_its_tool(kind):
     """``side = "inside"``: the sheet held inside the tool, pressed onto its floor.  The
@@ -109,6 +85,9 @@ def test_a_sheet_inside_its_tool(kind):
     result = Simulation(pressed_sheet(p, penalty, [tool]), comm, log=lambda m: None).run()
     assert result["status"] == "ok"
     cup = result["tools"]["cup"]
+    if kind == "mesh":
+        assert cup["surface"]["closed"] and cup["surface"]["grid_spacing"] == pytest.approx(0.125)
+        assert result["timings_s"]["tool_distance"] > 0
     assert abs(cup["force"][2] / p - 1) < 1e-8 and abs(cup["max_penetration"] / (p / penalty) - 1) < 1e-8
 
 
@@ -130,7 +109,8 @@ def _stl(path, points, triangles):
     """An STL file of ``triangles`` (written on rank 0)."""
     import meshio
     if comm.rank == 0:
-        meshio.write_points_cells(str(path), np.asarray(points, float), [("triangle", np.asarray(triangles))])
+        with np.errstate(invalid="ignore"):          # meshio's normal of a degenerate triangle
+            meshio.write_points_cells(str(path), np.asarray(points, float), [("triangle", np.asarray(triangles))])
     comm.barrier()
 
 
@@ -192,3 +172,17 @@ def test_a_bad_surface_exits_2_naming_the_key(tmp_path, capsys, label, keys, con
     path, err = cli_error(tmp_path, capsys, SCENE + keys + "\n")
     assert err is None or (f"{path}: {key}: " in err and message in err), err
 
+
+
+@pytest.mark.parametrize("kind", ["plane", "mesh"])
+def test_a_sheet_pushed_deep_into_a_tool_is_reported(kind):
+    """A penalty far too soft for the load (p / eps = 0.4, more than a cell of the
+    4 x 4 sheet, and for the meshed box more than 3/4 of its band, 0.5): the run
+    converges, and result.json warns that the sheet may have passed through."""
+    p, penalty = 2.0, 5.0
+    tools = None if kind == "plane" else [{"name": "floor", "shape": "mesh", "file": "gmsh:box", "penalty": penalty,
+                                           "options": {"corner": [-1, -1, -3], "opposite": [2, 2, 1e-6], "h": 0.125}}]
+    result = Simulation(pressed_sheet(p, penalty, tools), comm, log=lambda m: None).run()
+    assert result["status"] == "ok"
+    assert result["tools"]["floor"]["max_penetration"] > 0.35
+    assert any("tool floor: the sheet penetrated it by" in w and "passed through" in w for w in result["warnings"])

@@ -52,13 +52,34 @@ QUICK = {"geometry.cells": [4, 4], "parameters.travel": 0.3, "dynamics.dt": 0.05
 
 
 def scene_for(case, overrides=None):
-    """The demo scene for ``case`` ({"warp": degrees, "beta_g": ..., "holder": bool}),
-    with other scene keys ``overrides`` (``{"geometry.cells": [12, 12]}``)."""
+    """The demo scene for ``case`` ({"warp": degrees, "beta_g": ..., "holder": bool,
+    "tool_mesh": h}), with other scene keys ``overrides`` (``{"geometry.cells": [12, 12]}``)."""
     raw = read(SCENE)
     if not case.get("holder", True):
         raw["tools"] = [t for t in raw["tools"] if t["name"] != "holder"]
+    if case.get("tool_mesh"):
+        raw["tools"] = meshed_tools(raw, case["tool_mesh"])
     return from_dict(raw, SCENE, {"parameters.warp": case["warp"], "parameters.beta_g": case["beta_g"],
                                   **(overrides or {})})
+
+
+ANALYTIC_KEYS = ("shape", "radius", "hole_radius", "minor_radius", "normal", "axis")
+DIRECTIONS = {"punch": [0.0, 0.0, -1.0], "die": [0.0, 0.0, 1.0]}
+
+
+def meshed_tools(raw, h):
+    """The scene's punch and die (its fillet included) as gmsh triangulations of the
+    analytic shapes with edges of ``h`` (meshes/hemisphere_tools.py), sampled at spacing
+    ``h``; the holder stays analytic: a meshed plate's sharp hole edge is rounded by the
+    sampling over 3 spacings, which moves its face near the edge by about the
+    penalty's penetration (docs/contact.md)."""
+    p = raw["parameters"]
+    shape = {"R_p": p["R_p"], "R_d": p["R_d"], "r_f": p["r_f"], "extent": p["L"] + 0.6, "thickness": 1.0, "h": h}
+    meshed = [{**{k: v for k, v in t.items() if k not in ANALYTIC_KEYS}, "shape": "mesh",
+               "axis": DIRECTIONS[t["name"]], "file": "gmsh:hemisphere_tools",
+               "options": {"part": t["name"], **shape}, "spacing": h}
+              for t in raw["tools"] if t["name"] in DIRECTIONS]
+    return meshed + [t for t in raw["tools"] if t["name"] not in DIRECTIONS and t["name"] != "fillet"]
 
 
 # ## Sampling the draped sheet
@@ -198,11 +219,15 @@ def main():
     parser.add_argument("--cases", nargs="+", choices=tuple(CASES), default=list(CASES))
     parser.add_argument("--no-holder", action="store_true", help="add 0/90 without the blank holder")
     parser.add_argument("--quick", action="store_true", help="one 0/90 run on 4 x 4 cells, travel 0.3, dt 0.05")
+    parser.add_argument("--tool-mesh", type=float, nargs="+", default=[], metavar="H",
+                        help="add 0/90 with the tools as surface meshes of triangle edge H (docs/contact.md)")
     args = parser.parse_args()
     log = (lambda m: print(m, flush=True)) if comm.rank == 0 else (lambda m: None)
     cases = {k: CASES[k] for k in (["0-90"] if args.quick else args.cases)}
     if args.no_holder:
         cases["0-90_no_holder"] = {**CASES["0-90"], "holder": False}
+    for h in args.tool_mesh:
+        cases[f"0-90_mesh_{h:g}"] = {**CASES["0-90"], "tool_mesh": h}
     overrides = QUICK if args.quick else {"geometry.cells": [args.cells] * 2} if args.cells else {}
     rows, fields = [], {}
     with postprocess.atomic_directory(args.out, comm) as out:

@@ -134,6 +134,7 @@ class SampledDistance:
         self.field, self.mesh, self.degree, self.lookup = field, mesh, degree, lookup
         self.data = compat.function(compat.quadrature_space(mesh, degree, self.SIZE), "tool_distance")
         self._expression = None         # compiled with the forms (compile)
+        self._sampled_at = None         # the lookup points of the data
         self._nodal = {}                # Lagrange degree -> (data on the nodes, lookup there) for outputs
 
     def ufl(self, x, c, data=None):
@@ -149,13 +150,18 @@ class SampledDistance:
         """The lookup points' expression at the quadrature points (JIT)."""
         self._expression = compat.quadrature_expression(self.lookup, self.mesh, self.degree)
 
-    def refresh(self) -> None:
-        """Evaluate the field at the present lookup points (every local cell, ghosts included)."""
+    def refresh(self, nodes: bool = False) -> None:
+        """Evaluate the field at the present lookup points (every local cell, ghosts
+        included); with ``nodes`` also on the nodes of :meth:`at_nodes` (the outputs)."""
         if self._expression is None:
             self.compile()
-        self.data.x.array[:] = self._values(compat.evaluate_expression(self._expression, self.mesh))
-        for data, lookup in self._nodal.values():
-            self._refresh_nodes(data, lookup)
+        y = compat.evaluate_expression(self._expression, self.mesh)
+        if self._sampled_at is None or not np.array_equal(y, self._sampled_at):   # the Jacobian after its residual
+            self.data.x.array[:] = self._values(y)
+            self._sampled_at = y
+        if nodes:
+            for data, lookup in self._nodal.values():
+                self._refresh_nodes(data, lookup)
 
     def _values(self, y) -> np.ndarray:
         y = np.asarray(y).reshape(-1, 3)
@@ -166,7 +172,7 @@ class SampledDistance:
     def at_nodes(self, expression, degree: int):
         """``expression`` (UFL, on the quadrature data) with the data on the nodes of the
         degree-``degree`` Lagrange space instead, so that it can be interpolated there
-        (the outputs' contact fields); refreshed with the quadrature data."""
+        (the outputs' contact fields); refreshed by ``refresh(nodes=True)``."""
         if degree not in self._nodal:
             data = compat.function(compat.vector_space(self.mesh, degree, self.SIZE), "tool_distance_nodes")
             lookup = compat.function(compat.vector_space(self.mesh, degree))
@@ -278,10 +284,11 @@ class Tool:
         return -self.friction * self.force_density * self.slip / sqrt(dot(self.slip, self.slip)
                                                                         + self.regularisation ** 2)
 
-    def refresh(self) -> None:
-        """A mesh tool's distance data at the present state (nothing for an analytic tool)."""
+    def refresh(self, nodes: bool = False) -> None:
+        """A mesh tool's distance data at the present state, at the quadrature points and
+        with ``nodes`` on the outputs' nodes (nothing for an analytic tool)."""
         if self.sampled is not None:
-            self.sampled.refresh()
+            self.sampled.refresh(nodes)
 
     def at_nodes(self, expression, degree: int):
         """``expression`` of this tool ready to interpolate into a degree-``degree``

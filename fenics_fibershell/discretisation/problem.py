@@ -465,5 +465,8 @@ class ShellProblem:
         return stability.tangent_inertia(self.A, self.num_multiplier_dofs, self.mesh.comm)
 
     def displacement(self):
-        """A copy of the displacement, as a Function of its own space (for output)."""
-        return compat.collapse_sub(self.state, 0) if self.q else self.state.copy()
+        """A copy of the displacement, as a Function of its own space named
+        ``displacement`` (for output: the name ParaView shows)."""
+        u = compat.collapse_sub(self.state, 0) if self.q else self.state.copy()
+        u.name = "displacement"
+        return u

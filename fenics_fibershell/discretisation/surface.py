@@ -22,7 +22,6 @@ says "far outside" or "far inside" elsewhere.  Positive is outside the body
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 

@@ -50,7 +50,7 @@ def contact_fields(model) -> list:
     p, out = model.problem, []
     S = compat.scalar_space(model.mesh, p.degree)
     for tool in p.tools:
-        tool.refresh()
+        tool.refresh(nodes=True)
         for name, e in ((f"contact_pressure[{tool.name}]", tool.force_density / model.kin.J),
                         (f"gap[{tool.name}]", -tool.penetration)):
             fn = compat.function(S, name)

@@ -128,7 +128,7 @@ class Outputs:
         tool's direction, contact area (current, where ``d > 0``) and the largest
         penetration at the nodes (length), at the current state."""
         force, area = self.compiled_tools[tool.name]
-        tool.refresh()
+        tool.refresh(nodes=True)
         F = [0.0 if f is None else compat.assemble_scalar(f) for f in force]    # None: zero by symmetry
         compat.interpolate_expression(self._depth, self._depth_expressions[tool.name])
         depth = self.problem.mesh.comm.allreduce(float(np.max(self._depth.x.array, initial=0.0)), op=MPI.MAX)

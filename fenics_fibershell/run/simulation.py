@@ -59,6 +59,7 @@ class Simulation:
         stepper = self._stepper()
         status, message, energies, history = self._walk(stepper, on_step)
         inertia, warnings = self._check_stability(status)
+        warnings += self._penetration_warnings()
         if status == "ok":
             found.update(self._modes_at_end(reference))
         reference.destroy()
@@ -158,6 +159,23 @@ class Simulation:
             return inertia, []
         self.log(f"  WARNING: {inertia.warning()}")
         return inertia, [inertia.warning()]
+
+    def _penetration_warnings(self) -> list:
+        """A tool the sheet penetrated, at some converged step, by more than a cell (or,
+        for a mesh tool, more than 3/4 of its band, where its distance is clamped): the
+        sheet may have passed through it, and the contact is no longer what it models."""
+        warnings = []
+        for tool in self.model.problem.tools:
+            depth = max(self.series.get(f"{tool.name}.penetration", [0.0]))
+            settings = self.model.tool_settings[tool.name]
+            limit = min(settings["cell_size"], 0.75 * settings.get("surface", {}).get("band", math.inf))
+            if depth > limit:
+                message = (f"tool {tool.name}: the sheet penetrated it by {depth:.3g}, more than {limit:.3g} "
+                           f"(a cell, or 3/4 of a mesh tool's band): it may have passed through; raise the "
+                           f"penalty, shorten the steps, or refine")
+                self.log(f"  WARNING: {message}")
+                warnings.append(message)
+        return warnings
 
     def _modes_at_end(self, reference) -> dict:
         """Vibration modes about the final state and linearised buckling, as the scene asks."""
