@@ -54,3 +54,20 @@ def test_on_the_punch_the_fabric_shears_like_the_pin_jointed_net(quick):
     f = row["fishnet"]
     assert f["samples_on_punch"] >= 10
     assert abs(f["mean_difference_deg"]) < 0.5 and f["max_abs_difference_deg"] < 2.0, f
+
+
+def test_the_drape_over_meshed_tools_approaches_the_analytic_one():
+    """The punch and the filleted die as gmsh triangulations (edge and grid spacing
+    0.1, meshes/hemisphere_tools.py; the holder analytic) against the analytic tools
+    with the die's friction on the fillet too (the meshed die has one friction).
+    Measured: largest shear 5.02 against 5.53 deg, punch force 0.2055 against
+    0.2194 (-6.3%, after 5 step cuts); at h = 0.025: 5.52 deg and -0.94%
+    (docs/contact.md)."""
+    demo = demo_module("draping/drape.py")
+    analytic, _ = demo.run_case("0-90", {**demo.CASES["0-90"], "fillet_friction": True}, demo.QUICK)
+    row, _ = demo.run_case("0-90", {**demo.CASES["0-90"], "tool_mesh": 0.1}, demo.QUICK)
+    assert row["status"] == "ok", row["message"]
+    assert abs(row["shear_max_deg"] - analytic["shear_max_deg"]) < 0.7
+    assert abs(row["punch_force"][-1] / analytic["punch_force"][-1] - 1) < 0.08
+    assert row["timings_s"]["tool_distance"] > 0 and set(row["tools"]) == {"punch", "die", "holder"}
+    assert row["max_penetration_per_punch_radius"] < 3e-3          # the facets' chord, 0.1^2 / 8 = 1.3e-3

@@ -53,10 +53,13 @@ QUICK = {"geometry.cells": [4, 4], "parameters.travel": 0.3, "dynamics.dt": 0.05
 
 def scene_for(case, overrides=None):
     """The demo scene for ``case`` ({"warp": degrees, "beta_g": ..., "holder": bool,
-    "tool_mesh": h}), with other scene keys ``overrides`` (``{"geometry.cells": [12, 12]}``)."""
+    "fillet_friction": bool, "tool_mesh": h}), with other scene keys ``overrides``
+    (``{"geometry.cells": [12, 12]}``)."""
     raw = read(SCENE)
     if not case.get("holder", True):
         raw["tools"] = [t for t in raw["tools"] if t["name"] != "holder"]
+    if case.get("fillet_friction"):      # the die's friction on its fillet too, as on a meshed die
+        next(t for t in raw["tools"] if t["name"] == "fillet")["friction"] = "mu_f"
     if case.get("tool_mesh"):
         raw["tools"] = meshed_tools(raw, case["tool_mesh"])
     return from_dict(raw, SCENE, {"parameters.warp": case["warp"], "parameters.beta_g": case["beta_g"],
@@ -226,6 +229,8 @@ def main():
     cases = {k: CASES[k] for k in (["0-90"] if args.quick else args.cases)}
     if args.no_holder:
         cases["0-90_no_holder"] = {**CASES["0-90"], "holder": False}
+    if args.tool_mesh:       # the meshed die has one friction: the analytic reference gets it on its fillet too
+        cases["0-90_fillet_friction"] = {**CASES["0-90"], "fillet_friction": True}
     for h in args.tool_mesh:
         cases[f"0-90_mesh_{h:g}"] = {**CASES["0-90"], "tool_mesh": h}
     overrides = QUICK if args.quick else {"geometry.cells": [args.cells] * 2} if args.cells else {}

@@ -22,6 +22,7 @@ says "far outside" or "far inside" elsewhere.  Positive is outside the body
 """
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -313,6 +314,7 @@ class DistanceField:
         and ``band`` around it; values clamped to ``+-band``, a point beyond the
         band signed as its nearest point within it."""
         from scipy import ndimage
+        start = time.perf_counter()
         margin = band + 3 * spacing
         lo = surface.points.min(axis=0) - margin
         shape = np.ceil((surface.points.max(axis=0) + margin - lo) / spacing).astype(int) + 1
@@ -331,7 +333,8 @@ class DistanceField:
             coefficients = ndimage.correlate1d(coefficients, QUASI_INTERPOLANT, axis=axis, mode="nearest")
         summary = {"triangles": len(surface.triangles), "closed": surface.is_closed,
                    "median_edge": float(np.median(surface.edge_lengths)), "grid_spacing": spacing,
-                   "band": band, "grid_points": int(values.size)}
+                   "band": band, "grid_points": int(values.size),
+                   "sampling_s": time.perf_counter() - start}
         return cls(lo, spacing, coefficients, band, band, summary)
 
     def evaluate(self, points: np.ndarray):

@@ -289,9 +289,13 @@ class Model:
             mould.check(closed=spec["side"] == "inside")
             spacing = surface.auto_spacing(mould) if spec["spacing"] == "auto" else spec["spacing"]
             band = surface.BAND_SPACINGS * spacing if spec["band"] == "auto" else spec["band"]
+            self.log(f"tool {spec['name']}: {len(mould.triangles)} triangles; sampling its distance at "
+                     f"spacing {spacing:.3g}, band {band:.3g}")
             field = surface.DistanceField.sample(mould, spacing, band)
         except surface.SurfaceError as e:
             raise SceneError(self.scene.path, f"tools[{k}].file", str(e)) from None
+        s = field.summary
+        self.log(f"  {s['grid_points']} grid points in {s['sampling_s']:.1f} s")
         p = self.problem
         return SampledDistance(field, self.mesh, p.quadrature_degree, self.kin.current.x - position)
 
