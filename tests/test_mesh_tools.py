@@ -186,3 +186,17 @@ def test_a_sheet_pushed_deep_into_a_tool_is_reported(kind):
     assert result["status"] == "ok"
     assert result["tools"]["floor"]["max_penetration"] > 0.35
     assert any("tool floor: the sheet penetrated it by" in w and "passed through" in w for w in result["warnings"])
+
+
+def test_moving_or_resampling_a_mesh_tool_recompiles_nothing():
+    """The distance is data: a second scene with the box elsewhere, triangulated and
+    sampled more finely, compiles no form the first did not (result.json's JIT fields)."""
+    box = {"name": "floor", "shape": "mesh", "file": "gmsh:box", "penalty": 1e3,
+           "options": {"corner": [-1, -1, -1], "opposite": [2, 2, 1e-6], "h": 0.25}}
+    first = Simulation(pressed_sheet(2.0, 1e3, [box]), comm, log=lambda m: None).run()
+    moved = {**box, "position": [0.1, -0.2, 0.0], "spacing": 0.1,
+             "options": {"corner": [-2, -1, -1], "opposite": [2, 3, 0.0], "h": 0.1}}
+    second = Simulation(pressed_sheet(2.0, 1e3, [moved]), comm, log=lambda m: None).run()
+    assert first["status"] == second["status"] == "ok"
+    assert second["timings_s"]["jit_compiled_forms"] == []
+    assert second["tools"]["floor"]["surface"]["grid_spacing"] == pytest.approx(0.1)
