@@ -200,3 +200,32 @@ def test_moving_or_resampling_a_mesh_tool_recompiles_nothing():
     assert first["status"] == second["status"] == "ok"
     assert second["timings_s"]["jit_compiled_forms"] == []
     assert second["tools"]["floor"]["surface"]["grid_spacing"] == pytest.approx(0.1)
+
+
+def test_a_force_driven_meshed_holder_presses_with_its_force():
+    """tests/test_contact.py's force-driven holder as the bottom face of a meshed box:
+    it finds the position where it presses with F = 1 + t, and the floor carries F
+    (to 1e-8)."""
+    floor = {"name": "floor", "shape": "plane", "normal": [0, 0, 1], "position": [0, 0, 1e-4], "penalty": 1e4}
+    holder = {"name": "holder", "shape": "mesh", "file": "gmsh:box", "axis": [0, 0, -1], "penalty": 1e4,
+              "position": [0, 0, -1e-4], "force": "1 + t",
+              "options": {"corner": [-1, -1, 0], "opposite": [2, 2, 1], "h": 0.125}}
+    result = Simulation(pressed_sheet(0.0, 1e4, tools=[floor, holder]), comm, log=lambda m: None).run()
+    assert result["status"] == "ok"
+    for name in ("floor", "holder"):
+        assert abs(result["tools"][name]["force_along_direction"] / 2 - 1) < 1e-8
+        assert abs(result["tools"][name]["max_penetration"] / (2 / 1e4) - 1) < 1e-6
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".msh"])
+def test_obj_and_msh_files_are_read(tmp_path, suffix):
+    """meshio writes the tetrahedron as OBJ and as gmsh .msh; read back, it passes the
+    checks with its volume 1/6."""
+    import meshio
+    path = shared_dir(tmp_path) / f"tetrahedron{suffix}"
+    if comm.rank == 0:
+        meshio.write_points_cells(str(path), np.array(TETRAHEDRON, float), [("triangle", np.array(OUTWARD))])
+    comm.barrier()
+    surface = Surface.read(path)
+    surface.check(closed=True)
+    assert len(surface.triangles) == 4 and surface.volume == pytest.approx(1 / 6)
