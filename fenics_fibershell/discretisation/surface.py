@@ -6,9 +6,9 @@ the contact normal, jumps wherever the closest point crosses an edge, and
 Newton then cycles between active sets.  So the signed distance is sampled on a
 regular grid around the surface and represented by a tricubic B-spline, the
 local quasi-interpolant of the samples (exact for cubic polynomials, so for a
-plane; de Boor, "A Practical Guide to Splines", 2001, Ch. XII): ``phi``, ``grad phi`` and the Hessian are C^2, C^1 and
-C^0 everywhere, so the contact force and its tangent are continuous
-(docs/contact.md, "Tools from surface meshes").
+plane; de Boor, "A Practical Guide to Splines", 2001, Ch. XII): ``phi``,
+``grad phi`` and the Hessian are C^2, C^1 and C^0 everywhere, so the contact
+force and its tangent are continuous (docs/contact.md, "Tools from surface meshes").
 
 The samples are exact distances to the triangles (the closest point of each
 candidate triangle, Ericson, "Real-Time Collision Detection", 2005, Sec. 5.1.5),
@@ -24,14 +24,15 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
 FORMATS = (".stl", ".obj", ".msh")
 DEGENERATE = 1e-10       # a triangle whose area is below this times the median edge squared
-NEAREST = 32            # the triangles a distance query tries first (Surface.signed_distance)
-BAND_SPACINGS = 4        # `band = "auto"`: the distance is exact within this many grid spacings of the surface
+NEAREST = 32             # the triangles a distance query tries first (Surface.signed_distance)
+BAND_SPACINGS = 4        # `band = "auto"`: exact distances within this many grid spacings of the surface
 # B-spline coefficients from samples, per axis: (-f_(i-1) + 8 f_i - f_(i+1)) / 6 reproduces cubic
 # polynomials and sees only the neighbours, so a value of the field depends on the samples
 # within 3 spacings: the clamping at the band's edge (4 spacings out) leaves the field
@@ -234,8 +235,6 @@ class Surface:
     def _pseudo_normals(self, triangle, feature) -> np.ndarray:
         """Angle-weighted pseudo-normal of ``feature`` of each ``triangle``: 0 the face,
         1-3 the vertices, 4-6 the edges (0-1, 1-2, 2-0), as from :func:`_closest_on_triangles`."""
-        if not hasattr(self, "_feature_normals"):
-            self._feature_normals = self._compute_feature_normals()
         face, vertex, edge_of = self._feature_normals
         out = face[triangle].copy()
         at_vertex = (feature >= 1) & (feature <= 3)
@@ -244,7 +243,10 @@ class Surface:
         out[at_edge] = edge_of[triangle[at_edge], feature[at_edge] - 4]
         return out
 
-    def _compute_feature_normals(self):
+    @cached_property
+    def _feature_normals(self):
+        """Unit normals of the faces, angle-weighted ones of the vertices, and per
+        triangle those of its three edges (the sum of their faces')."""
         p = self.points[self.triangles]
         n = self._normals()
         face = n / np.linalg.norm(n, axis=1)[:, None]
