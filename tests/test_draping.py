@@ -56,6 +56,7 @@ def test_on_the_punch_the_fabric_shears_like_the_pin_jointed_net(quick):
     assert abs(f["mean_difference_deg"]) < 0.5 and f["max_abs_difference_deg"] < 2.0, f
 
 
+@pytest.mark.serial        # 2 ranks: the mesh tools in tests/test_mesh_tools.py, this drape in docs/contact.md
 def test_the_drape_over_meshed_tools_approaches_the_analytic_one():
     """The punch and the filleted die as gmsh triangulations (edge and grid spacing
     0.1, meshes/hemisphere_tools.py; the holder analytic) against the analytic tools
