@@ -2,8 +2,6 @@
 the sampled distance against the analytic one, the contact results against the
 analytic tools', ``side = "inside"``, and bad surfaces named in one line."""
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,9 +10,8 @@ from mpi4py import MPI
 from fenics_fibershell.discretisation.surface import DistanceField, Surface
 from fenics_fibershell.run.simulation import Simulation
 
-sys.path.insert(0, str(Path(__file__).parent))
-from test_contact import pressed_sheet, stop_scene          # noqa: E402  (the analytic tools' scenes)
-from test_scene_and_cli import cli_error, shared_dir        # noqa: E402
+from test_contact import pressed_sheet, stop_scene          # the analytic tools' scenes
+from test_scene_and_cli import cli_error, shared_dir
 
 comm = MPI.COMM_WORLD
 

@@ -31,7 +31,6 @@ import numpy as np
 
 FORMATS = (".stl", ".obj", ".msh")
 DEGENERATE = 1e-10       # a triangle whose area is below this times the median edge squared
-NEAREST = 32             # the triangles a distance query tries first (Surface.signed_distance)
 BAND_SPACINGS = 4        # `band = "auto"`: exact distances within this many grid spacings of the surface
 # B-spline coefficients from samples, per axis: (-f_(i-1) + 8 f_i - f_(i+1)) / 6 reproduces cubic
 # polynomials and sees only the neighbours, so a value of the field depends on the samples
@@ -141,6 +140,10 @@ class Surface:
         t = self.triangles
         return np.concatenate([t[:, [0, 1]], t[:, [1, 2]], t[:, [2, 0]]])
 
+    def _edge_counts(self) -> np.ndarray:
+        """How many triangles share each (undirected) edge."""
+        return np.unique(np.sort(self._directed_edges(), axis=1), axis=0, return_counts=True)[1]
+
     def check(self, closed: bool) -> None:
         """Refuse degenerate triangles, edges shared by more than two triangles or
         by two that disagree in orientation, and, with ``closed``, a surface with a
@@ -150,11 +153,10 @@ class Surface:
         bad = np.flatnonzero(areas <= DEGENERATE * edge ** 2)
         if bad.size:
             raise SurfaceError(f"{bad.size} degenerate triangle(s) (zero area), the first is triangle {bad[0]}")
-        directed = self._directed_edges()
-        undirected, counts = np.unique(np.sort(directed, axis=1), axis=0, return_counts=True)
+        counts = self._edge_counts()
         if (counts > 2).any():
             raise SurfaceError(f"{int((counts > 2).sum())} edge(s) shared by more than two triangles: not a surface")
-        pairs, twice = np.unique(directed, axis=0, return_counts=True)
+        twice = np.unique(self._directed_edges(), axis=0, return_counts=True)[1]
         if (twice > 1).any():
             raise SurfaceError(f"the triangles' normals are not consistently oriented ({int((twice > 1).sum())} "
                                "edge(s) run the same way in both their triangles): orient them all outwards")
@@ -173,51 +175,35 @@ class Surface:
 
     @property
     def is_closed(self) -> bool:
-        _, counts = np.unique(np.sort(self._directed_edges(), axis=1), axis=0, return_counts=True)
-        return bool((counts == 2).all())
+        return bool((self._edge_counts() == 2).all())
 
     # -- distances ------------------------------------------------------------
     def signed_distance(self, points: np.ndarray, reach: float) -> np.ndarray:
         """Exact signed distance from ``points`` (n, 3) to the surface where it is
         below ``reach``, else ``nan`` (positive on the normals' side).
 
-        Each point first tries the triangles of its ``NEAREST`` nearest centroids:
-        any other triangle is at least (the last centroid's distance - radius) away,
-        radius the largest centroid-to-vertex distance, so where that exceeds the
-        best found (or ``reach``) the answer is exact.  The other points search every
-        triangle within their bound."""
+        The distance to the triangle of a point's nearest centroid bounds its
+        distance from above, so only triangles whose centroids lie within that
+        bound plus ``radius`` (the largest centroid-to-vertex distance) can be closer."""
         from scipy.spatial import cKDTree
         p = self.points[self.triangles]
         centroids = p.mean(axis=1)
         radius = np.linalg.norm(p - centroids[:, None, :], axis=2).max()
         tree = cKDTree(centroids)
-        k = min(NEAREST, len(centroids))
-        centre_distance, nearest = tree.query(points, k=k, distance_upper_bound=reach + radius)
-        centre_distance, nearest = centre_distance.reshape(len(points), k), nearest.reshape(len(points), k)
-        near = np.flatnonzero(np.isfinite(centre_distance[:, 0]))
+        # a point within `reach` of the surface is within reach + radius of the centroid of its closest triangle
+        nearest, closest = tree.query(points, distance_upper_bound=reach + radius)
+        near = np.flatnonzero(np.isfinite(nearest))
         result = np.full(len(points), np.nan)
         if near.size == 0:
             return result
-        found = np.isfinite(centre_distance[near])
-        which = np.repeat(near, found.sum(axis=1))
-        distance, q, triangle, feature = self._closest(points, which, nearest[near][found])
+        bound = self._closest(points, near, closest[near])[0] + radius
+        pairs = cKDTree(points[near]).sparse_distance_matrix(tree, reach + radius, output_type="ndarray")
+        keep = pairs["v"] <= bound[pairs["i"]]
+        which = near[pairs["i"][keep]]
+        distance, q, triangle, feature = self._closest(points, which, pairs["j"][keep])
         best = self._best(which, distance)
-        beyond = np.where(np.isfinite(centre_distance[near, -1]), centre_distance[near, -1], reach + radius) - radius
-        settled = np.minimum(distance[best], reach) <= beyond
-        rest = near[~settled]
-        if rest.size:      # search every triangle within the bound the first try gave
-            bound = np.minimum(distance[best][~settled], reach) + radius
-            pairs = cKDTree(points[rest]).sparse_distance_matrix(tree, reach + radius, output_type="ndarray")
-            keep = pairs["v"] <= bound[pairs["i"]]
-            distance_r, q_r, triangle_r, feature_r = self._closest(points, rest[pairs["i"][keep]], pairs["j"][keep])
-            best_r = self._best(rest[pairs["i"][keep]], distance_r)
-        chosen = [(near[settled], q[best][settled], triangle[best][settled], feature[best][settled],
-                   distance[best][settled])]
-        if rest.size:
-            chosen.append((rest, q_r[best_r], triangle_r[best_r], feature_r[best_r], distance_r[best_r]))
-        for index, q_i, triangle_i, feature_i, distance_i in chosen:
-            side = np.einsum("ij,ij->i", points[index] - q_i, self._pseudo_normals(triangle_i, feature_i))
-            result[index] = np.where(side < 0.0, -distance_i, distance_i)
+        side = np.einsum("ij,ij->i", points[near] - q[best], self._pseudo_normals(triangle[best], feature[best]))
+        result[near] = np.where(side < 0.0, -distance[best], distance[best])
         return np.where(np.abs(result) <= reach, result, np.nan)
 
     def _closest(self, points, which, triangle):
