@@ -3,6 +3,7 @@
 #   1. Debian 12 packages (DOLFINx 0.5.2, gmsh, OpenMPI, OpenBLAS under MUMPS, ...)
 #   2. a venv with --system-site-packages holding fenics_fibershell (editable)
 #      and the `fibershell` console command.
+# `install.sh --packages` does step 1 only (the Dockerfile's cached layer).
 # Idempotent: a second run checks and returns within a second or two.
 set -euo pipefail
 
@@ -43,6 +44,11 @@ case "$blas" in
   *openblas*) ;;
   *) echo "install.sh: warning: libblas.so.3 resolves to '$blas', not OpenBLAS" >&2 ;;
 esac
+
+if [ "${1:-}" = "--packages" ]; then
+  echo "install.sh: Debian packages ready"
+  exit 0
+fi
 
 # --- 2. the venv ----------------------------------------------------------------
 if [ ! -x "$venv/bin/python" ]; then

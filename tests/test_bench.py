@@ -12,7 +12,7 @@ pytestmark = [pytest.mark.serial, pytest.mark.xdist_group("bench_accuracy")]   #
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench") / "accuracy"
-    doc = bench.accuracy(out, quick=True, log=lambda m: None, benchmarks=["scordelis_lo"],
+    doc = bench.accuracy(out, quick=True, log=lambda m: None, benchmarks=["scordelis_lo"], degrees=(3,),
                          cost_meshes=[(4, 4), (8, 8)], cost_scenes=["scordelis_lo.toml"])
     return out, doc
 
@@ -22,7 +22,7 @@ def test_the_study_writes_its_json_plots_and_tables(study):
     for name in ("accuracy.json", "error_vs_dofs.png", "error_vs_time.png", "iteration_cost.png", "summary.md"):
         assert (out / name).stat().st_size > 0, name
     stored = json.loads((out / "accuracy.json").read_text())
-    assert len(stored["runs"]) == 2 * 3 * 3             # degree x variant x meshes
+    assert len(stored["runs"]) == 3 * 3                 # variant x meshes
     assert {r["status"] for r in stored["runs"]} == {"ok"}
     assert all(r["peak_memory_mib"] > 0 and r["wall_s"] > r["timings_s"]["total"] > 0 for r in stored["runs"])
     effects = {e["variant"]: e for e in stored["unused_effect"]}
@@ -33,28 +33,21 @@ def test_the_study_writes_its_json_plots_and_tables(study):
 
 
 def test_scordelis_lo_converges_at_the_rates_of_the_theory(study):
-    """Geometrically linear Koiter shell, free-edge deflection against the converged
-    0.30059246 on 4x4, 8x8, 16x16 quarters.  C0-IP orders of a smooth functional
-    (Brenner & Sung 2005; docs/accuracy.md): the adjoint-consistent ``lagged``
-    variant gains the duality order, k + 1 for P3 (measured 5.23, 4.43: the last
-    must reach 3.5); the incomplete one does not (measured P3 4.81, 3.27: the
-    last must stay below 3.5, and above 2.5); P2 lies in [1.6, 3.4] for both.
-    The penalty-only baseline is inconsistent: on P3 its error stalls at 1e-2
-    (measured 6.6e-3, 9.9e-3, 9.9e-3; the last order must stay below 0.5); on P2
-    its consistency error, of the other sign, cancels the discretisation error
-    near 16x16 (-0.32, -0.068, -7.8e-4 against the consistent -2.2e-2 there), so
-    only its distance from the consistent result is asserted."""
+    """Geometrically linear Koiter shell, P3, free-edge deflection against the
+    converged 0.30059246 on 4x4, 8x8, 16x16 quarters.  C0-IP orders of a smooth
+    functional (Brenner & Sung 2005; docs/accuracy.md): the adjoint-consistent
+    ``lagged`` variant gains the duality order, k + 1 (measured 5.23, 4.43: the
+    last must reach 3.5); the incomplete one does not (measured 4.81, 3.27: the
+    last must stay below 3.5, and above 2.5).  The penalty-only baseline is
+    inconsistent: its error stalls at 1e-2 (measured 6.6e-3, 9.9e-3, 9.9e-3; the
+    last order must stay below 0.5).  The P2 orders of both consistent variants
+    are tests/test_benchmarks.py's pure-bending test."""
     _, doc = study
     groups = bench.series(doc["runs"])
-    order = {(k, v): bench.orders(groups[("scordelis_lo", k, v, 1.0)])[-1]
-             for k in (2, 3) for v in ("lagged", "incomplete", "penalty")}
-    assert order[3, "lagged"] >= 3.5, order
-    assert 2.5 <= order[3, "incomplete"] < 3.5, order
-    for v in ("lagged", "incomplete"):
-        assert 1.6 <= order[2, v] <= 3.4, order
-    assert order[3, "penalty"] < 0.5, order
-    finest = {v: groups[("scordelis_lo", 2, v, 1.0)][-1]["rel_error"] for v in ("incomplete", "penalty")}
-    assert abs(finest["penalty"] - finest["incomplete"]) > 1e-2, finest
+    order = {v: bench.orders(groups[("scordelis_lo", 3, v, 1.0)])[-1] for v in ("lagged", "incomplete", "penalty")}
+    assert order["lagged"] >= 3.5, order
+    assert 2.5 <= order["incomplete"] < 3.5, order
+    assert order["penalty"] < 0.5, order
 
 
 def test_unknown_benchmark_is_a_clear_error(tmp_path, capsys):

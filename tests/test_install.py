@@ -39,9 +39,12 @@ def test_dockerfile_uses_the_install_script():
              if l.strip() and not l.lstrip().startswith("#")]
     assert lines[0] == "FROM debian:12"
     runs = [l for l in lines if l.startswith("RUN")]
-    assert runs == ["RUN bash scripts/install.sh && apt-get clean && rm -rf /var/lib/apt/lists/*",
-                    "RUN make jit-cache"], \
+    assert runs == ["RUN bash scripts/install.sh --packages && apt-get clean && rm -rf /var/lib/apt/lists/*",
+                    "RUN bash scripts/install.sh", "RUN make jit-cache"], \
         "the Dockerfile must install through scripts/install.sh only (then drop apt's caches) and fill the JIT cache"
+    copies = [l for l in lines if l.startswith("COPY")]
+    assert copies == ["COPY scripts/install.sh scripts/debian-packages.sh scripts/", "COPY . ."], \
+        "the packages' layer must depend on the install script alone, so that the engine caches it"
     assert lines[-1] == 'CMD ["make", "demo"]'
 
 

@@ -354,11 +354,13 @@ COST_MESHES = {"quick": [(8, 8), (16, 16), (32, 32)], "full": [(8, 8), (16, 16),
 COST_SCENES = ("scordelis_lo.toml", "full_model.toml")
 
 
-def accuracy(out: Path, quick=False, log=say, benchmarks=None, cost_meshes=None, cost_scenes=COST_SCENES) -> dict:
+def accuracy(out: Path, quick=False, log=say, benchmarks=None, degrees=None, cost_meshes=None,
+             cost_scenes=COST_SCENES) -> dict:
     """Run the sweep, the unused-effect and the iteration-cost studies; write the
-    JSON, plots and summary to ``out``.  ``benchmarks`` (names), ``cost_meshes`` and
-    ``cost_scenes`` narrow the study (tests)."""
-    sweep = Sweep(quick=quick, variants=dict(QUICK_VARIANTS if quick else FULL_VARIANTS), benchmarks=benchmarks)
+    JSON, plots and summary to ``out``.  ``benchmarks`` (names), ``degrees``,
+    ``cost_meshes`` and ``cost_scenes`` narrow the study (tests)."""
+    sweep = Sweep(quick=quick, variants=dict(QUICK_VARIANTS if quick else FULL_VARIANTS), benchmarks=benchmarks,
+                  degrees=degrees)
     runs, jit = [], {}
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="fibershell-bench-") as tmp:
