@@ -264,6 +264,20 @@ def num_local_cells(mesh) -> int:
     return mesh.topology.index_map(mesh.topology.dim).size_local
 
 
+def owned_boundary_facets(mesh):
+    """``(cells, local facet numbers, facets)`` of the boundary facets of the cells
+    this rank owns: every boundary facet of the mesh once over the ranks."""
+    tdim = mesh.topology.dim
+    mesh.topology.create_connectivity(tdim - 1, tdim)
+    mesh.topology.create_connectivity(tdim, tdim - 1)
+    facets = dolfinx.mesh.exterior_facet_indices(mesh.topology)
+    f_to_c, c_to_f = mesh.topology.connectivity(tdim - 1, tdim), mesh.topology.connectivity(tdim, tdim - 1)
+    cells = np.array([f_to_c.links(f)[0] for f in facets], dtype=np.int32)
+    local = np.array([int(np.flatnonzero(c_to_f.links(c) == f)[0]) for c, f in zip(cells, facets)], dtype=np.int64)
+    owned = cells < num_local_cells(mesh)
+    return cells[owned], local[owned], np.asarray(facets)[owned]
+
+
 def evaluate_at_reference_points(expr, mesh, points: np.ndarray) -> np.ndarray:
     """Values of UFL ``expr`` at reference-cell ``points`` (shape (p, 2)) in
     every locally owned cell; shape ``(cells, p) + expr.ufl_shape``."""

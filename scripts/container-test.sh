@@ -98,7 +98,9 @@ build_start=$(date +%s)
 run_line podman "${lines[0]}" >"$work/build.log" 2>&1 || { tail -30 "$work/build.log"; exit 1; }
 checks=$((checks + 1))
 podman image prune -f >/dev/null 2>&1 || true   # the images this build replaced (the cached layers stay)
-grep -q "Using cache" "$work/build.log" && say "the Debian packages' layer came from the engine's cache"
+if grep -A1 "RUN bash scripts/install.sh --packages" "$work/build.log" | grep -q "Using cache"; then
+  say "the Debian packages' layer came from the engine's cache"
+fi
 say "image built in $(( $(date +%s) - build_start )) s; size $(podman image inspect "$image" --format '{{.Size}}' | awk '{printf "%.2f GB", $1 / 1e9}')"
 
 # --- 4. and 5. run the README's lines and check what they wrote ---------------------------

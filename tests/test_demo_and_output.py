@@ -26,7 +26,8 @@ DEMOS = {
                                 ["force_displacement.png", "zones_along_path.png", "shear_maps.png", "profiles.png"]),
     "bias_extension/constraint_study.py": (["--quick"], "constraint_study.json", ["inf_sup.png", "augmentation.png"]),
     "draping/drape.py": (["--quick"], "draping.json",
-                         ["drape_3d.png", "shear_maps.png", "profiles.png", "punch_force.png", "fishnet.png", "summary.md",
+                         ["drape_3d.png", "profiles.png", "punch_force.png", "fishnet.png", "summary.md", "0-90/draping.png",
+                          "0-90/outline.csv",
                           "0-90/fields/contact.pvd", "0-90/fields/motion.pvd"]),
     "dynamics/energy_drift.py": (["--periods", "0.25", "--steps", "40"], "energy_drift.json", ["energy_drift.png"]),
 }

@@ -222,10 +222,14 @@ def test_cli_run_writes_result_fields_and_plot(tmp_path):
     assert len(result["newton_iterations"]) == 4 and len(result["series"]["F1"]) == 5
     F1 = verify.biaxial_reference(load(verify.BENCHMARKS / "biaxial.toml"), 1.0)["F1"]
     assert abs(result["outputs"]["F1"] - F1) / F1 < 1e-8
-    for f in ("load_curves.png", "fields/displacement.pvd", "fields/fibres.pvd"):
+    for f in ("load_curves.png", "draping.png", "outline.csv", "fields/displacement.pvd", "fields/fibres.pvd"):
         assert (out / f).is_file(), f
     pieces = "".join(p.read_text() for p in (out / "fields").glob("fibres*.pvtu"))
-    for name in ("stretch[warp]", "kappa_g[weft]", "shear_angle", "tau^11", "tau^12", "tau^22"):
+    for name in ("stretch[warp]", "kappa_g[weft]", "shear_angle_deg[warp,weft]", "membrane_stress_min",
+                 "tau^11", "tau^12", "tau^22"):
+        assert f'Name="{name}"' in pieces, name
+    pieces = "".join(p.read_text() for p in (out / "fields").glob("displacement*.pvtu"))
+    for name in ("displacement", "fibre_direction[warp]", "fibre_direction[weft]"):
         assert f'Name="{name}"' in pieces, name
 
 

@@ -11,10 +11,12 @@ fabric lies on the punch.
 
 The demo runs four cases: 0/90 and ±45 orientations, each without and with
 in-plane (geodesic) fibre bending ``beta_g``; with ``--no-holder`` a fifth, 0/90
-without blank holder.  Each writes the shear-angle map, the shear angle along the
-diagonal and along the mid-line, the draw-in at the mid-edge and at the corner,
-the punch force against travel, the flange's out-of-plane amplitude (wrinkles)
-and the largest penetration.
+without blank holder.  What any forming run reports (the shear map on the flat
+blank, the largest shear and where, the draw-in along the outline, the compressed
+area: :mod:`fenics_fibershell.run.draping`) comes with every case.  The demo adds
+what is special to the hemisphere: the comparison with the net, the shear angle
+along the diagonal and the mid-line, the punch force against travel, the flange's
+out-of-plane amplitude (wrinkles) and the largest penetration at the samples.
 
 *Why dynamics.*  Load stepping fails at once: a flat, floppy sheet under a punch
 is in the wrinkling regime from the first step (docs/contact.md).  Implicit
@@ -25,8 +27,9 @@ Run ``python3 demos/draping/drape.py --out results/draping`` (also under
 ``mpirun -n 2``; ``--quick`` for one short 0/90 run).  It writes ``draping.json``,
 ``summary.md`` (the table of docs/draping.md),
 ``drape_3d.png`` (the draped sheet coloured by shear angle, beside the net),
-``shear_maps.png``, ``profiles.png``, ``punch_force.png``, ``fishnet.png`` and, per
-case, ``<case>/fields/*.pvd`` (VTK, Lagrange cells).
+``profiles.png``, ``punch_force.png``, ``fishnet.png`` and, per case,
+``<case>/draping.png``, ``<case>/outline.csv`` and ``<case>/fields/*.pvd`` (VTK,
+Lagrange cells).
 """
 import argparse
 import math
@@ -180,7 +183,7 @@ def run_case(name, case, overrides=None, out=None, log=lambda m: None):
         "message": result["message"], "dofs": result["dofs"], "steps": len(result["steps"]),
         "newton_iterations": result["newton_iterations"], "step_cuts": result["step_cuts"],
         "wall_s": wall, "timings_s": result["timings_s"],
-        "shear_max_deg": float(gamma.max()),
+        "shear_max_deg": result["draping"]["largest_shear"]["angle_deg"], "draping": result["draping"],
         "diagonal": profile(xi, gamma, [1, 1], band, math.sqrt(2) * L),
         "mid_line": profile(xi, gamma, [1, 0], band, L),
         "net_diagonal": profile(xi[compared], gamma_net[compared], [1, 1], band, math.sqrt(2) * L),
@@ -201,6 +204,7 @@ def run_case(name, case, overrides=None, out=None, log=lambda m: None):
     }
     row["cost"] = contact_cost(sim)
     if out is not None:
+        sim.drape.write(out / name, comm)
         sim.write_fields(out / name / "fields")
     r = x - punch_centre
     polar = np.degrees(np.arccos(np.clip(-r[:, 2] / np.linalg.norm(r, axis=1), -1.0, 1.0)))
@@ -329,17 +333,6 @@ def plot(rows, fields, out):
     fig.colorbar(cm.ScalarMappable(norm, cm.viridis), ax=fig.axes[0], shrink=0.6, label="shear angle [deg]")
     fig.tight_layout()
     postprocess.save_figure_atomic(fig, out / "drape_3d.png")
-
-    # shear maps on the reference sheet
-    fig, axes = plt.subplots(1, len(rows), figsize=(3.6 * len(rows), 3.4), squeeze=False)
-    for ax, name in zip(axes[0], names):
-        f = fields[name]
-        image = ax.tricontourf(f["xi"][:, 0], f["xi"][:, 1], f["gamma"], levels=20, norm=norm, cmap="viridis")
-        ax.set_aspect("equal")
-        ax.set_title(name, fontsize=9)
-        ax.set_xlabel("X (flat blank)")
-    fig.colorbar(image, ax=axes[0].tolist(), shrink=0.8, label="shear angle [deg]")
-    postprocess.save_figure_atomic(fig, out / "shear_maps.png")
 
     def two_panels(curves, xlabel, ylabels, titles, path):
         """Per case, ``curves[k](row)`` -> (x, y) in panel k."""

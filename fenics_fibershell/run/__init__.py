@@ -5,6 +5,7 @@
 - :mod:`.simulation`: the model's run along its load path or in time, and its results.
 - :mod:`.outputs`: what a run reports of a state: reactions, point values, averages.
 - :mod:`.fields`: the VTK fields of a state (displacement, fibres, stresses, contact).
+- :mod:`.draping`: what a forming run reports: shear, draw-in along the outline, compression.
 - :mod:`.plots`: a run's outputs along its path and a dynamic run's energy balance, as PNG.
 - :mod:`.postprocess`: values at points, integrals, and files written whole or not at all.
 """

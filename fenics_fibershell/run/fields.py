@@ -9,20 +9,22 @@ from __future__ import annotations
 from pathlib import Path
 
 from fenics_fibershell import compat
+from fenics_fibershell.run import draping
 
 
 def state_fields(model):
-    """``(vector fields, scalar fields)`` to write: the displacement; per family
-    stretch and curvatures; the shear angle; the stress and couple components
-    tau^ab, M0^ab, Mbar0_i^ab (per reference area, e:consticomoo)."""
+    """``(vector fields, scalar fields)`` to write: the displacement and the fibre
+    directions; per family stretch and curvatures; the draping fields
+    (:func:`draping.fields`: shear angles, compression); the stress and couple
+    components tau^ab, M0^ab, Mbar0_i^ab (per reference area, e:consticomoo)."""
     p, kin = model.problem, model.kin
     scalars = {}
     for name, k in model.family_index.items():
         f = kin.fibres[k]
         scalars.update({f"stretch[{name}]": f.lam, f"kappa_n[{name}]": f.kappa_n,
                         f"kappa_g[{name}]": f.kappa_g, f"tau_g[{name}]": f.tau_g})
-    if len(model.family_index) >= 2:
-        scalars["shear_angle"] = kin.shear_angle(0, 1)
+    directions, drape = draping.fields(model)
+    scalars.update(drape)
     tensors = {"tau": sum(e.tau for e in p.effects)}
     couples = [e.M0 for e in p.effects if e.M0 is not None]
     if couples:
@@ -35,13 +37,14 @@ def state_fields(model):
         base, _, fam = label.partition("[")
         for a, b in ((0, 0), (0, 1), (1, 1)):
             scalars[f"{base}^{a + 1}{b + 1}" + (f"[{fam}" if fam else "")] = T[a, b]
-    S = compat.scalar_space(model.mesh, p.degree)
-    out = []
-    for name, e in scalars.items():
-        fn = compat.function(S, name)
-        compat.interpolate_expression(fn, e)
-        out.append(fn)
-    return [p.displacement()], out
+    S, V = compat.scalar_space(model.mesh, p.degree), compat.vector_space(model.mesh, p.degree)
+    out, vectors = [], [p.displacement()]
+    for space, named, into in ((S, scalars, out), (V, directions, vectors)):
+        for name, e in named.items():
+            fn = compat.function(space, name)
+            compat.interpolate_expression(fn, e)
+            into.append(fn)
+    return vectors, out
 
 
 def contact_fields(model) -> list:
@@ -60,8 +63,8 @@ def contact_fields(model) -> list:
 
 
 def write_fields(model, directory, motion=(), modes=(), buckling=()):
-    """:func:`state_fields` as VTK Lagrange cells: ``directory/displacement.pvd`` and,
-    if there are any, ``directory/fibres.pvd``; with tools ``contact.pvd``
+    """:func:`state_fields` as VTK Lagrange cells: ``directory/displacement.pvd`` (with
+    the fibre directions) and, if there are any, ``directory/fibres.pvd``; with tools ``contact.pvd``
     (:func:`contact_fields`); a dynamic run's ``motion`` (``(t, displacement)``
     pairs) as ``motion.pvd``; mode shapes ``modes.pvd`` and ``buckling_modes.pvd``
     (the mode number as time).  Collective: every rank calls it."""

@@ -3,8 +3,9 @@ state, compute its modes, and write the results.
 
 :class:`Simulation` runs the :class:`~fenics_fibershell.run.model.Model` a scene
 describes.  :meth:`Simulation.run` reads top-down as the steps of a run.  Results go
-to one directory, written whole or not at all: ``result.json``, ``load_curves.png``
-and ``fields/*.pvd`` (VTK Lagrange cells).
+to one directory, written whole or not at all: ``result.json``, ``load_curves.png``,
+``fields/*.pvd`` (VTK Lagrange cells) and, for a sheet with two fibre families,
+``draping.png`` and ``outline.csv`` (:mod:`draping`).
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import ufl
 from mpi4py import MPI
 
 from fenics_fibershell import compat
-from fenics_fibershell.run import fields, plots, postprocess
+from fenics_fibershell.run import draping, fields, plots, postprocess
 from fenics_fibershell.run.model import Model
 from fenics_fibershell.run.scene import Scene, load
 from fenics_fibershell.solvers import modes
@@ -41,6 +42,7 @@ class Simulation:
         self.mass = None
         self.snapshots = []                 # (t, displacement) of a dynamic run, for VTK
         self.mode_shapes, self.buckling_shapes = [], []
+        self.drape = None                   # draping.Drape of the end state, with two fibre families
 
     def run(self, on_step=None) -> dict:
         """Compile, walk the load path (or integrate in time, with ``[dynamics]``),
@@ -58,6 +60,7 @@ class Simulation:
             found["modes"] = self._vibration_modes()
         stepper = self._stepper()
         status, message, energies, history = self._walk(stepper, on_step)
+        self.drape = draping.measure(self.model) if len(self.model.family_index) >= 2 else None
         inertia, warnings = self._check_stability(status)
         warnings += self._penetration_warnings()
         if status == "ok":
@@ -198,6 +201,7 @@ class Simulation:
             "outputs": {k: v[-1] for k, v in self.series.items() if k != "t"},
             "series": self.series, "energies": energies, **found, "steps": history,
             "tools": m.outputs.tool_report(m.tool_settings),
+            "draping": self.drape.summary if self.drape else None,
             "newton_iterations": [h["newton_iterations"] for h in history],
             "step_cuts": sum(h.get("cuts", 0) for h in history),
             "linear_solver": s["linear_solver"],
@@ -280,6 +284,8 @@ def run_scene(path, out, comm=MPI.COMM_WORLD, log=None, overrides=None) -> dict:
             plots.plot_load_curves(result, staging / "load_curves.png")
         if comm.rank == 0 and result["energies"]:
             plots.plot_energies(result, staging / "energies.png")
+        if sim.drape:
+            sim.drape.write(Path(staging), comm)
         if scene["output"]["vtk"]:
             sim.write_fields(Path(staging) / "fields")
     return result
