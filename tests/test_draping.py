@@ -45,6 +45,20 @@ def test_a_0_90_drape_is_symmetric_about_the_diagonal(quick):
     assert np.max(np.abs(gamma[order] - gamma[mirror_order])) < 1e-6      # degrees; measured 4e-13
 
 
+def test_the_draping_report_agrees_with_the_scene_and_the_symmetry(quick):
+    """The report of any forming run (run/draping.py) against quantities computed
+    otherwise: the right edge's largest draw-in is the scene's point output -u_x at
+    the mid-edge (L, 0); the 0/90 drape draws the right and the top edge in alike
+    (the diagonal symmetry); the largest shear is the demo's sampled maximum."""
+    row, f = quick
+    edges = row["draping"]["draw_in"]["per_edge"]
+    assert edges["right"]["max"] == pytest.approx(row["draw_in_edge"], rel=1e-9)
+    for key in ("max", "min", "mean"):
+        assert edges["right"][key] == pytest.approx(edges["top"][key], rel=1e-6), key
+    assert edges["left"]["max"] == edges["bottom"]["max"] == 0.0          # symmetry edges
+    assert row["draping"]["largest_shear"]["angle_deg"] == pytest.approx(float(np.max(np.abs(f["gamma"]))), rel=1e-12)
+
+
 def test_on_the_punch_the_fabric_shears_like_the_pin_jointed_net(quick):
     """Nearly inextensible fibres, shear stiffness 1e-4 of theirs, frictionless punch:
     the kinematic net is the limit.  On 4 x 4 cells (26 samples on the punch) the

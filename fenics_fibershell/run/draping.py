@@ -165,7 +165,11 @@ def _outline(model, per_cell) -> list:
 
 def _chain(xi, X, x, draw_in, edge) -> list:
     """Facets (start, middle, end points) joined end to end into closed loops, each
-    starting at its lexicographically smallest vertex (the same on any rank count)."""
+    starting at its lexicographically smallest vertex (the same on any rank count).
+    Each facet keeps its own three points: at a corner the conormal, and so the
+    draw-in, differs between the two facets."""
+    if not len(xi):
+        return []
     scale = float(np.ptp(xi.reshape(-1, 2), axis=0).max()) or 1.0
     key = lambda point: tuple(np.round(point / scale, 8))    # noqa: E731
     at = {}
@@ -180,7 +184,7 @@ def _chain(xi, X, x, draw_in, edge) -> list:
         while f is not None:
             unused.discard(f)
             order = [0, 1, 2] if key(xi[f, 0]) == here else [2, 1, 0]
-            rows += [(f, i) for i in (order if not rows else order[1:])]
+            rows += [(f, i) for i in order]     # a vertex twice: its draw-in on either facet
             here = key(xi[f, order[2]])
             f = next((g for g in at[here] if g in unused), None)
         fs, ps = np.array(rows).T
@@ -191,7 +195,10 @@ def _chain(xi, X, x, draw_in, edge) -> list:
     return loops
 
 
-def _draw_in_summary(outline) -> dict:
+def _draw_in_summary(outline) -> dict | None:
+    """None for a sheet without boundary (a closed surface)."""
+    if not outline:
+        return None
     d = np.concatenate([loop["draw_in"] for loop in outline])
     X = np.concatenate([loop["X"] for loop in outline])
     edges = [e for loop in outline for e in loop["edge"]]
@@ -228,7 +235,8 @@ def plot(drape: Drape, path) -> None:
     from matplotlib import tri
 
     labels = list(drape.map_shear)
-    fig, axes = plt.subplots(1, len(labels) + 2, figsize=(4.2 * (len(labels) + 2), 3.8))
+    fig, axes = plt.subplots(1, len(labels) + 2, figsize=(4.2 * (len(labels) + 2), 3.8), squeeze=False)
+    axes = axes[0]
     cells = len(drape.map_xi)
     points = drape.map_xi.reshape(-1, 2)
     triangles = (SUBTRIANGLES[None, :, :] + 6 * np.arange(cells)[:, None, None]).reshape(-1, 3)
