@@ -341,6 +341,28 @@ def evaluate_at_points(function, expression) -> None:
     function.x.array[:] = evaluate_expression(expression, function.function_space.mesh).reshape(-1)
 
 
+def interpolate_fields(mesh, degree: int, named: dict) -> list:
+    """Functions named and valued as ``named`` ({name: UFL scalar or 3-vector}) on the
+    Lagrange spaces of ``degree``, interpolated through one compiled kernel: one JIT
+    compile for all of them, where one per field would compile each."""
+    names = list(named)
+    shapes = [tuple(named[n].ufl_shape) for n in names]
+    flat = [named[n][i] if shape else named[n] for n, shape in zip(names, shapes) for i in range(shape[0] if shape else 1)]
+    if not flat:
+        return []
+    stacked = function(vector_space(mesh, degree, dim=len(flat)))
+    interpolate_expression(stacked, ufl.as_vector(flat))
+    values = stacked.x.array.reshape(-1, len(flat))
+    out, column = [], 0
+    for name, shape in zip(names, shapes):
+        size = shape[0] if shape else 1
+        fn = function(vector_space(mesh, degree, size) if shape else scalar_space(mesh, degree), name)
+        fn.x.array[:] = values[:, column:column + size].reshape(-1)
+        column += size
+        out.append(fn)
+    return out
+
+
 def interpolate_expression(function, expr) -> None:
     """Interpolate UFL ``expr`` (or a compiled one) into ``function``."""
     if not isinstance(expr, dolfinx.fem.Expression):

@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from mpi4py import MPI
 
@@ -136,3 +137,19 @@ def test_results_are_readable_like_ordinary_files(tmp_path):
         os.umask(old)
     assert (out.stat().st_mode & 0o777) == 0o755
     assert ((out / "result.json").stat().st_mode & 0o777) == 0o644
+
+
+def test_fields_interpolated_through_one_kernel_equal_those_one_by_one():
+    """compat.interpolate_fields (one compiled kernel for every VTK field) gives each
+    field the values of its own interpolation, scalars and 3-vectors, on any rank count."""
+    import ufl
+    from fenics_fibershell import compat
+    mesh = compat.rectangle_mesh(MPI.COMM_WORLD, [0.0, 0.0], [2.0, 1.0], [4, 3])
+    x = ufl.SpatialCoordinate(mesh)
+    named = {"scalar": x[0] * x[1] ** 2 + ufl.sin(x[1]), "vector": ufl.as_vector([x[1], x[0] ** 3, ufl.cos(x[0])]),
+             "other": ufl.exp(x[0] - x[1])}
+    together = compat.interpolate_fields(mesh, 2, named)
+    for fn, (name, e) in zip(together, named.items()):
+        alone = compat.function(fn.function_space)
+        compat.interpolate_expression(alone, e)
+        assert fn.name == name and np.allclose(fn.x.array, alone.x.array, rtol=1e-14, atol=1e-14), name

@@ -69,6 +69,7 @@ def test_draping_outputs_of_a_homogeneous_sheet(tmp_path, lam_l):
 
 def test_a_scene_with_one_family_has_no_draping_report(tmp_path):
     out = shared(tmp_path) / "run"
-    result = run_scene(verify.BENCHMARKS / "inplane_strip_half.toml", out, comm, log=lambda m: None)
+    result = run_scene(verify.BENCHMARKS / "inplane_strip_half.toml", out, comm, log=lambda m: None,
+                       overrides={"output.vtk": False})
     assert result["draping"] is None
     assert not (out / "draping.png").exists() and not (out / "outline.csv").exists()

@@ -40,7 +40,7 @@ import numpy as np
 from mpi4py import MPI
 
 from fenics_fibershell.studies import fishnet
-from fenics_fibershell.run import postprocess
+from fenics_fibershell.run import draping, postprocess
 from fenics_fibershell.run.scene import from_dict, read
 from fenics_fibershell.run.simulation import Simulation
 
@@ -167,6 +167,7 @@ def run_case(name, case, overrides=None, out=None, log=lambda m: None):
     start = time.perf_counter()
     result = sim.run()
     wall = time.perf_counter() - start
+    drape = draping.measure(sim.model)
     xi, x, gamma = samples(sim)
     punch_centre = np.array([0.0, 0.0, p["R_p"] - p["start"] - p["travel"] * result["series"]["t"][-1]])
     distance = np.linalg.norm(x - punch_centre, axis=1)
@@ -183,7 +184,7 @@ def run_case(name, case, overrides=None, out=None, log=lambda m: None):
         "message": result["message"], "dofs": result["dofs"], "steps": len(result["steps"]),
         "newton_iterations": result["newton_iterations"], "step_cuts": result["step_cuts"],
         "wall_s": wall, "timings_s": result["timings_s"],
-        "shear_max_deg": result["draping"]["largest_shear"]["angle_deg"], "draping": result["draping"],
+        "shear_max_deg": drape.summary["largest_shear"]["angle_deg"], "draping": drape.summary,
         "diagonal": profile(xi, gamma, [1, 1], band, math.sqrt(2) * L),
         "mid_line": profile(xi, gamma, [1, 0], band, L),
         "net_diagonal": profile(xi[compared], gamma_net[compared], [1, 1], band, math.sqrt(2) * L),
@@ -204,7 +205,7 @@ def run_case(name, case, overrides=None, out=None, log=lambda m: None):
     }
     row["cost"] = contact_cost(sim)
     if out is not None:
-        sim.drape.write(out / name, comm)
+        drape.write(out / name, comm)
         sim.write_fields(out / name / "fields")
     r = x - punch_centre
     polar = np.degrees(np.arccos(np.clip(-r[:, 2] / np.linalg.norm(r, axis=1), -1.0, 1.0)))

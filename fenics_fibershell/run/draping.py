@@ -2,8 +2,8 @@
 families, where it is largest, the blank's outline and draw-in, and where the
 membrane is in compression (wrinkling).
 
-``fibershell run`` measures this for every scene with two or more fibre families
-(:func:`measure`) and writes it (:meth:`Drape.write`): ``result.json["draping"]``,
+``fibershell run`` (:func:`simulation.run_scene`) measures this for every scene with
+two or more fibre families (:func:`measure`) and writes it (:meth:`Drape.write`): ``result.json["draping"]``,
 ``draping.png`` (the shear map on the flat blank, the outline before and after, the
 draw-in along it) and ``outline.csv``.  :func:`fields` adds the matching VTK fields.
 
@@ -91,7 +91,7 @@ class Drape:
 
 def measure(model) -> Drape:
     """The drape of ``model``'s current state (collective; a scene with two or more families)."""
-    p, kin, comm = model.problem, model.kin, model.mesh.comm
+    kin, comm = model.kin, model.mesh.comm
     gamma = {f"{a},{b}": kin.shear_angle(i, j) * 180 / math.pi for a, b, i, j in pairs(model)}
     smaller, larger = principal_membrane_stresses(model)
     xi, v = postprocess.evaluate(model.mesh, {
@@ -113,7 +113,8 @@ def measure(model) -> Drape:
             summary["largest_shear"] = {"pair": label, "angle_deg": float(g[k]), **_where(lattice, k)}
     summary["draw_in"] = _draw_in_summary(outline)
     summary["wrinkling"] = _wrinkling(lattice)
-    nodes = {k: postprocess.gather(comm, a[:, :6]) for k, a in per_cell.items() if k == "xi" or k.startswith("gamma")}
+    nodes = {k: postprocess.gather(comm, a[:, :CENTROID]) for k, a in per_cell.items()
+             if k == "xi" or k.startswith("gamma")}
     return Drape(summary, outline, nodes["xi"], {k: nodes[f"gamma[{k}]"] for k in gamma})
 
 

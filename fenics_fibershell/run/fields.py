@@ -37,14 +37,8 @@ def state_fields(model):
         base, _, fam = label.partition("[")
         for a, b in ((0, 0), (0, 1), (1, 1)):
             scalars[f"{base}^{a + 1}{b + 1}" + (f"[{fam}" if fam else "")] = T[a, b]
-    S, V = compat.scalar_space(model.mesh, p.degree), compat.vector_space(model.mesh, p.degree)
-    out, vectors = [], [p.displacement()]
-    for space, named, into in ((S, scalars, out), (V, directions, vectors)):
-        for name, e in named.items():
-            fn = compat.function(space, name)
-            compat.interpolate_expression(fn, e)
-            into.append(fn)
-    return vectors, out
+    interpolated = compat.interpolate_fields(model.mesh, p.degree, {**directions, **scalars})
+    return [p.displacement(), *interpolated[:len(directions)]], interpolated[len(directions):]
 
 
 def contact_fields(model) -> list:

@@ -42,7 +42,6 @@ class Simulation:
         self.mass = None
         self.snapshots = []                 # (t, displacement) of a dynamic run, for VTK
         self.mode_shapes, self.buckling_shapes = [], []
-        self.drape = None                   # draping.Drape of the end state, with two fibre families
 
     def run(self, on_step=None) -> dict:
         """Compile, walk the load path (or integrate in time, with ``[dynamics]``),
@@ -60,7 +59,6 @@ class Simulation:
             found["modes"] = self._vibration_modes()
         stepper = self._stepper()
         status, message, energies, history = self._walk(stepper, on_step)
-        self.drape = draping.measure(self.model) if len(self.model.family_index) >= 2 else None
         inertia, warnings = self._check_stability(status)
         warnings += self._penetration_warnings()
         if status == "ok":
@@ -201,7 +199,6 @@ class Simulation:
             "outputs": {k: v[-1] for k, v in self.series.items() if k != "t"},
             "series": self.series, "energies": energies, **found, "steps": history,
             "tools": m.outputs.tool_report(m.tool_settings),
-            "draping": self.drape.summary if self.drape else None,
             "newton_iterations": [h["newton_iterations"] for h in history],
             "step_cuts": sum(h.get("cuts", 0) for h in history),
             "linear_solver": s["linear_solver"],
@@ -273,19 +270,23 @@ class Simulation:
 
 
 def run_scene(path, out, comm=MPI.COMM_WORLD, log=None, overrides=None) -> dict:
-    """Load (with ``overrides``, see :func:`scene.load`), run and write a scene;
-    raises SceneError before anything is written."""
+    """Load (with ``overrides``, see :func:`scene.load`), run and write a scene, with
+    the drape of a sheet with two or more fibre families (:func:`draping.measure`:
+    ``result["draping"]``, ``draping.png``, ``outline.csv``); raises SceneError
+    before anything is written."""
     scene = load(path, overrides)
     sim = Simulation(scene, comm, log)
     result = sim.run()
+    drape = draping.measure(sim.model) if len(sim.model.family_index) >= 2 else None
+    result["draping"] = drape.summary if drape else None
     with postprocess.atomic_directory(out, comm) as staging:
         postprocess.write_json(staging / "result.json", result, comm)
         if comm.rank == 0 and len(result["series"]["t"]) > 1 and len(result["series"]) > 1:
             plots.plot_load_curves(result, staging / "load_curves.png")
         if comm.rank == 0 and result["energies"]:
             plots.plot_energies(result, staging / "energies.png")
-        if sim.drape:
-            sim.drape.write(Path(staging), comm)
+        if drape:
+            drape.write(Path(staging), comm)
         if scene["output"]["vtk"]:
             sim.write_fields(Path(staging) / "fields")
     return result
