@@ -44,16 +44,12 @@ def state_fields(model):
 def contact_fields(model) -> list:
     """Per tool the contact pressure (force per current area, >= 0) and the gap
     ``-d`` (length; < 0 where the sheet penetrates), on the displacement's nodes."""
-    p, out = model.problem, []
-    S = compat.scalar_space(model.mesh, p.degree)
+    p, named = model.problem, {}
     for tool in p.tools:
         tool.refresh(nodes=True)
-        for name, e in ((f"contact_pressure[{tool.name}]", tool.force_density / model.kin.J),
-                        (f"gap[{tool.name}]", -tool.penetration)):
-            fn = compat.function(S, name)
-            compat.interpolate_expression(fn, tool.at_nodes(e, p.degree))
-            out.append(fn)
-    return out
+        named[f"contact_pressure[{tool.name}]"] = tool.at_nodes(tool.force_density / model.kin.J, p.degree)
+        named[f"gap[{tool.name}]"] = tool.at_nodes(-tool.penetration, p.degree)
+    return compat.interpolate_fields(model.mesh, p.degree, named)
 
 
 def write_fields(model, directory, motion=(), modes=(), buckling=()):
