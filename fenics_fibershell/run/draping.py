@@ -118,6 +118,16 @@ def measure(model) -> Drape:
     return Drape(summary, outline, nodes["xi"], {k: nodes[f"gamma[{k}]"] for k in gamma})
 
 
+def headline(summary) -> str:
+    """One line of :attr:`Drape.summary` for the run's log."""
+    shear, draw_in, wrinkling = summary["largest_shear"], summary["draw_in"], summary["wrinkling"]
+    line = (f"drape: largest shear {shear['angle_deg']:.2f} deg [{shear['pair']}] at "
+            f"({', '.join(f'{v:.4g}' for v in shear['flat'])}) of the flat blank")
+    if draw_in:
+        line += f"; draw-in up to {draw_in['max']:.4g}"
+    return line + f"; {wrinkling['compressed_area_fraction']:.1%} of the sheet in compression"
+
+
 def _first_largest(values, xi) -> int:
     """The index of the largest of ``values``: of those within 1e-6 of it (a symmetric
     sheet has its largest value twice, equal to round-off), the one first in the flat

@@ -279,6 +279,8 @@ def run_scene(path, out, comm=MPI.COMM_WORLD, log=None, overrides=None) -> dict:
     result = sim.run()
     drape = draping.measure(sim.model) if len(sim.model.family_index) >= 2 else None
     result["draping"] = drape.summary if drape else None
+    if drape:
+        sim.log("  " + draping.headline(drape.summary))
     with postprocess.atomic_directory(out, comm) as staging:
         postprocess.write_json(staging / "result.json", result, comm)
         if comm.rank == 0 and len(result["series"]["t"]) > 1 and len(result["series"]) > 1:
