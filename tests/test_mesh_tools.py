@@ -67,6 +67,16 @@ def test_a_flat_face_is_reproduced_exactly():
     assert np.abs(grad - [0, 0, 1]).max() < 1e-12 and np.abs(hessian).max() < 1e-10
 
 
+def test_ranks_sharing_the_sampling_get_the_whole_field():
+    """DistanceField.sample with the world communicator (each rank queries every
+    size-th grid point) gives every rank the field one rank alone samples, exactly."""
+    surface = sphere(0.2)
+    spacing = float(np.median(surface.edge_lengths))
+    shared = DistanceField.sample(surface, spacing, 4 * spacing, comm)
+    alone = DistanceField.sample(surface, spacing, 4 * spacing, MPI.COMM_SELF)
+    assert np.array_equal(shared.coefficients, alone.coefficients) and np.array_equal(shared.origin, alone.origin)
+
+
 @pytest.mark.parametrize("kind", ["plane", "mesh"])
 def test_a_sheet_inside_its_tool(kind):
     """``side = "inside"``: the sheet held inside the tool, pressed onto its floor.  The

@@ -297,10 +297,12 @@ class DistanceField:
         self.summary = summary or {}     # what result.json reports of the surface and the grid
 
     @classmethod
-    def sample(cls, surface: Surface, spacing: float, band: float) -> "DistanceField":
+    def sample(cls, surface: Surface, spacing: float, band: float, comm=None) -> "DistanceField":
         """Sample ``surface``'s signed distance on a grid of ``spacing`` covering it
         and ``band`` around it; values clamped to ``+-band``, a point beyond the
-        band signed as its nearest point within it."""
+        band signed as its nearest point within it.  With an MPI ``comm`` its ranks
+        share the distance queries (every ``size``-th grid point each) and all get
+        the whole field."""
         from scipy import ndimage
         start = time.perf_counter()
         margin = band + 3 * spacing
@@ -308,7 +310,12 @@ class DistanceField:
         shape = np.ceil((surface.points.max(axis=0) + margin - lo) / spacing).astype(int) + 1
         axes = [lo[i] + spacing * np.arange(shape[i]) for i in range(3)]
         grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-        values = surface.signed_distance(grid, band).reshape(shape)
+        rank, size = (comm.rank, comm.size) if comm is not None else (0, 1)
+        values = np.empty(len(grid))
+        mine = surface.signed_distance(grid[rank::size], band)
+        for r, part in enumerate(comm.allgather(mine) if size > 1 else [mine]):
+            values[r::size] = part
+        values = values.reshape(shape)
         far = np.isnan(values)
         if far.all():
             raise SurfaceError("no grid point lies within the band of the surface: the spacing is too coarse")

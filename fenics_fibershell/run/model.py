@@ -282,8 +282,9 @@ class Model:
         return settings
 
     def _sampled_distance(self, k, spec, position):
-        """A ``mesh`` tool's surface read, checked and sampled (:mod:`surface`) on every
-        rank, answered at the contact forms' quadrature points (:class:`SampledDistance`)."""
+        """A ``mesh`` tool's surface read and checked on every rank, its distance sampled
+        by the ranks together (:mod:`surface`), answered at the contact forms'
+        quadrature points (:class:`SampledDistance`)."""
         try:
             mould = surface.Surface.load(spec["file"], self.scene.path.parent, spec.get("options", {}), spec["scale"])
             mould.check(closed=spec["side"] == "inside")
@@ -291,7 +292,7 @@ class Model:
             band = surface.BAND_SPACINGS * spacing if spec["band"] == "auto" else spec["band"]
             self.log(f"tool {spec['name']}: {len(mould.triangles)} triangles; sampling its distance at "
                      f"spacing {spacing:.3g}, band {band:.3g}")
-            field = surface.DistanceField.sample(mould, spacing, band)
+            field = surface.DistanceField.sample(mould, spacing, band, self.mesh.comm)
         except surface.SurfaceError as e:
             raise SceneError(self.scene.path, f"tools[{k}].file", str(e)) from None
         s = field.summary
