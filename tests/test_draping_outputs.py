@@ -73,3 +73,82 @@ def test_a_scene_with_one_family_has_no_draping_report(tmp_path):
                        overrides={"output.vtk": False})
     assert result["draping"] is None
     assert not (out / "draping.png").exists() and not (out / "outline.csv").exists()
+
+
+RING = """
+title = "Two-family annulus expanded homogeneously: its curved rims drawn in exactly"
+[geometry]
+mesh = "gmsh:annulus"
+options = { inner_radius = 1.5, outer_radius = 3.0, angle = 1.5707963267948966, h = 0.3 }
+edges = ["inner", "outer", "start", "end"]
+[discretisation]
+in_plane = true
+[[fibres]]
+name = "circ"
+direction = ["-y", "x"]
+[[fibres]]
+name = "radial"
+direction = ["x", "y"]
+[[energy]]
+term = "matrix"
+mu = 0.5
+[[energy]]
+term = "fibre_stretch"
+fibres = ["circ", "radial"]
+eps_L = 4.0
+[[boundary]]
+edge = "inner"
+type = "displacement"
+components = { x = "0.2*x*t", y = "0.2*y*t" }
+[[boundary]]
+edge = "outer"
+type = "displacement"
+components = { x = "0.2*x*t", y = "0.2*y*t" }
+[[boundary]]
+edge = "start"
+type = "symmetry"
+component = "y"
+[[boundary]]
+edge = "end"
+type = "symmetry"
+component = "x"
+[solver]
+steps = 1
+"""
+
+
+def test_curved_rims_are_drawn_in_along_their_own_normal(tmp_path):
+    """A quarter annulus 1.5 <= R <= 3 (second-order gmsh cells) with circumferential
+    and radial fibres of equal stiffness expands homogeneously by lam = 1.2 (their
+    stresses add to an isotropic one, so the state is the equilibrium): every point
+    of the rims moves along its own normal, the outer rim by -(lam - 1) R_o, the inner
+    by +(lam - 1) R_i (the hole widens into the sheet), the cuts by 0."""
+    path = shared(tmp_path) / "ring.toml"
+    if comm.rank == 0:
+        path.write_text(RING)
+    comm.barrier()
+    result = run_scene(path, path.parent / "run", comm, log=lambda m: None, overrides={"output.vtk": False})
+    assert result["status"] == "ok"
+    edges = result["draping"]["draw_in"]["per_edge"]
+    for name, expected in (("outer", -0.2 * 3.0), ("inner", 0.2 * 1.5), ("start", 0.0), ("end", 0.0)):
+        for key in ("min", "max", "mean"):
+            assert edges[name][key] == pytest.approx(expected, rel=1e-6, abs=1e-12), (name, key, edges[name])
+
+
+def test_the_outline_chain_does_not_depend_on_the_facets_order():
+    """Two triangles' outlines that touch at one vertex (a pinched boundary), given
+    in shuffled facet orders (as ranks gather them): the same loops, point by point."""
+    import numpy as np
+    from fenics_fibershell.run import draping
+    corners = [[(0, 0), (1, 0), (0.5, 1)], [(0, 0), (-1, 0), (-0.5, -1)]]
+    facets = [(a, b) for tri in corners for a, b in zip(tri, tri[1:] + tri[:1])]
+    xi = np.array([[a, np.add(a, b) / 2, b] for a, b in facets], float)
+    X = np.concatenate([xi, np.zeros(xi.shape[:2] + (1,))], axis=2)
+    draw_in = np.arange(xi.shape[0] * 3, dtype=float).reshape(-1, 3)
+    reference = None
+    for seed in range(5):
+        order = np.random.default_rng(seed).permutation(len(facets))
+        loops = draping._chain(xi[order], X[order], X[order], draw_in[order], [str(k) for k in order])
+        points = [np.round(loop["xi"], 12).tolist() for loop in loops]
+        reference = reference or points
+        assert points == reference and sum(len(p) for p in points) == 3 * len(facets)

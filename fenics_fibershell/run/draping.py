@@ -41,8 +41,16 @@ V0, V1, V2, M0, M1, M2, CENTROID = range(7)
 NODES = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.5, 0.5], [0.0, 0.5], [0.5, 0.0], [1 / 3, 1 / 3]])
 SUBTRIANGLES = np.array([[V0, M2, M1], [M2, V1, M0], [M1, M0, V2], [M2, M0, M1]])
 FACETS = np.array([[V1, M0, V2], [V0, M1, V2], [V0, M2, V1]])      # start, middle, end
+FACET_TANGENTS = np.array([[-1.0, 1.0], [0.0, 1.0], [1.0, 0.0]])      # start to end, reference coordinates
+SIMPSON = np.array([1.0, 4.0, 1.0]) / 6.0                               # a facet's start, middle, end
 LATTICE = postprocess.triangle_lattice(6)
 POINTS = np.vstack([NODES, LATTICE])
+
+
+def applies(model) -> bool:
+    """Whether :func:`measure` reports on ``model``: two or more fibre families on
+    triangle cells (its sample points are the triangle's)."""
+    return len(model.family_index) >= 2 and model.mesh.ufl_cell().cellname() == "triangle"
 
 
 def pairs(model) -> list:
@@ -96,6 +104,8 @@ def measure(model) -> Drape:
     smaller, larger = principal_membrane_stresses(model)
     xi, v = postprocess.evaluate(model.mesh, {
         "X": kin.reference.x, "x": kin.current.x, "N": kin.reference.n, "smaller": smaller, "larger": larger,
+        # d X / d(reference-cell coordinates): the tangent of a facet at each of its points
+        "dX": kin.reference.a_cov * ufl.Jacobian(model.mesh),
         # reference area per unit area of the reference triangle
         "area": abs(ufl.JacobianDeterminant(model.mesh)) * kin.reference.area_ratio,
         **{f"gamma[{k}]": g for k, g in gamma.items()}}, points=POINTS)
@@ -132,6 +142,7 @@ def _first_largest(values, xi) -> int:
     """The index of the largest of ``values``: of those within 1e-6 of it (a symmetric
     sheet has its largest value twice, equal to round-off), the one first in the flat
     blank's (xi_1, xi_2) order, so that any rank count reports the same place."""
+    values = np.where(np.isnan(values), -np.inf, values)      # a NaN is never the largest
     top = values.max()
     near = np.flatnonzero(values >= top - 1e-6 * max(abs(top), 1e-300))
     return int(near[np.lexsort((xi[near, 1], xi[near, 0]))[0]])
@@ -161,13 +172,13 @@ def _outline(model, per_cell) -> list:
     names = {edge.tag: name for name, edge in p.edges.items()}
     tag_of = dict(zip(p.facet_tags.indices.tolist(), p.facet_tags.values.tolist()))
     take = FACETS[local]                                          # (facets, 3) point numbers
-    segment = {k: per_cell[k][cells[:, None], take] for k in ("xi", "X", "x", "N")}
-    inward = per_cell["X"][cells, CENTROID] - segment["X"][:, 1]
-    tangent = segment["X"][:, 2] - segment["X"][:, 0]
-    conormal = np.cross(tangent, segment["N"][:, 1])
-    conormal /= np.linalg.norm(conormal, axis=1)[:, None]
-    conormal *= np.where(np.einsum("ij,ij->i", conormal, inward) > 0, -1.0, 1.0)[:, None]
-    draw_in = 0.0 - np.einsum("fpi,fi->fp", segment["x"] - segment["X"], conormal)   # no -0.0
+    segment = {k: per_cell[k][cells[:, None], take] for k in ("xi", "X", "x", "N", "dX")}
+    inward = per_cell["X"][cells, CENTROID][:, None, :] - segment["X"]
+    tangent = np.einsum("fpia,fa->fpi", segment["dX"], FACET_TANGENTS[local])   # exact on curved edges
+    conormal = np.cross(tangent, segment["N"])
+    conormal /= np.linalg.norm(conormal, axis=2)[..., None]
+    conormal *= np.where(np.einsum("fpi,fpi->fp", conormal, inward) > 0, -1.0, 1.0)[..., None]
+    draw_in = 0.0 - np.einsum("fpi,fpi->fp", segment["x"] - segment["X"], conormal)   # no -0.0
     edge = [names.get(tag_of.get(int(f)), "") for f in facets]
     gathered = [comm.allgather(a) for a in (segment["xi"], segment["X"], segment["x"], draw_in, edge)]
     xi, X, x, d = (np.concatenate(parts) for parts in gathered[:4])
@@ -183,13 +194,14 @@ def _chain(xi, X, x, draw_in, edge) -> list:
         return []
     scale = float(np.ptp(xi.reshape(-1, 2), axis=0).max()) or 1.0
     key = lambda point: tuple(np.round(point / scale, 8))    # noqa: E731
+    ends = lambda f: sorted((key(xi[f, 0]), key(xi[f, 2])))  # noqa: E731
     at = {}
     for f in range(len(xi)):
         for end in (0, 2):
             at.setdefault(key(xi[f, end]), []).append(f)
     unused, loops = set(range(len(xi))), []
     while unused:
-        first = min(unused, key=lambda f: sorted((key(xi[f, 0]), key(xi[f, 2]))))
+        first = min(unused, key=ends)
         here = min(key(xi[first, 0]), key(xi[first, 2]))
         rows, f = [], first
         while f is not None:
@@ -197,7 +209,7 @@ def _chain(xi, X, x, draw_in, edge) -> list:
             order = [0, 1, 2] if key(xi[f, 0]) == here else [2, 1, 0]
             rows += [(f, i) for i in order]     # a vertex twice: its draw-in on either facet
             here = key(xi[f, order[2]])
-            f = next((g for g in at[here] if g in unused), None)
+            f = min((g for g in at[here] if g in unused), key=ends, default=None)   # a pinched vertex too
         fs, ps = np.array(rows).T
         X_loop = X[fs, ps]
         s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(X_loop, axis=0), axis=1))])
@@ -213,11 +225,15 @@ def _draw_in_summary(outline) -> dict | None:
     d = np.concatenate([loop["draw_in"] for loop in outline])
     X = np.concatenate([loop["X"] for loop in outline])
     edges = [e for loop in outline for e in loop["edge"]]
+    # Simpson's weights over each facet (its three points in a row of the loop)
+    weight = np.concatenate([np.kron(loop["s"][2::3] - loop["s"][0::3], SIMPSON) for loop in outline])
     k = _first_largest(d, np.concatenate([loop["xi"] for loop in outline]))
     per_edge = {}
     for name in sorted(set(edges) - {""}):
-        values = d[[e == name for e in edges]]
-        per_edge[name] = {"max": float(values.max()), "min": float(values.min()), "mean": float(values.mean())}
+        on = np.array([e == name for e in edges])
+        values = d[on]
+        per_edge[name] = {"max": float(values.max()), "min": float(values.min()),
+                          "mean": float(np.sum(weight[on] * values) / np.sum(weight[on]))}
     return {"max": float(d[k]), "at_reference": X[k].tolist(), "min": float(d.min()), "per_edge": per_edge,
             "loops": len(outline), "length": float(sum(loop["s"][-1] for loop in outline))}
 

@@ -277,7 +277,7 @@ def run_scene(path, out, comm=MPI.COMM_WORLD, log=None, overrides=None) -> dict:
     scene = load(path, overrides)
     sim = Simulation(scene, comm, log)
     result = sim.run()
-    drape = draping.measure(sim.model) if len(sim.model.family_index) >= 2 else None
+    drape = draping.measure(sim.model) if draping.applies(sim.model) else None
     result["draping"] = drape.summary if drape else None
     if drape:
         sim.log("  " + draping.headline(drape.summary))
