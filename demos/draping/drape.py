@@ -88,16 +88,7 @@ def meshed_tools(raw, h):
     return meshed + [t for t in raw["tools"] if t["name"] not in DIRECTIONS and t["name"] != "fillet"]
 
 
-# ## Sampling the draped sheet
-def samples(sim, lattice=6):
-    """Reference points ``xi``, current positions ``x`` and shear angle (degrees) at a
-    lattice of points inside every cell, gathered on every rank."""
-    xi, v = postprocess.evaluate(sim.model.mesh, {"gamma": sim.model.kin.shear_angle(0, 1), "x": sim.model.kin.current.x},
-                                 points=postprocess.triangle_lattice(lattice))
-    return (postprocess.gather(comm, xi), postprocess.gather(comm, v["x"]),
-            np.degrees(postprocess.gather(comm, v["gamma"])))
-
-
+# ## The draped sheet along lines and against the net
 def profile(xi, gamma, direction, band, length, bins=24):
     """Bin means of ``gamma`` against the reference distance along ``direction`` from
     the centre, over the samples within ``band`` of that line."""
@@ -168,7 +159,9 @@ def run_case(name, case, overrides=None, out=None, log=lambda m: None):
     result = sim.run()
     wall = time.perf_counter() - start
     drape = draping.measure(sim.model)
-    xi, x, gamma = samples(sim)
+    # the report's samples: a lattice inside every cell, gathered on every rank
+    (pair,) = drape.map_shear                    # warp, weft
+    xi, x, gamma = drape.samples["xi"], drape.samples["x"], drape.samples[f"gamma[{pair}]"]
     punch_centre = np.array([0.0, 0.0, p["R_p"] - p["start"] - p["travel"] * result["series"]["t"][-1]])
     distance = np.linalg.norm(x - punch_centre, axis=1)
     on_punch = distance < p["R_p"] * (1 + ON_PUNCH)

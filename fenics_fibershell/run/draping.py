@@ -59,6 +59,11 @@ def pairs(model) -> list:
             for a, b in itertools.combinations(model.family_index, 2)]
 
 
+def shear_angles_deg(model) -> dict:
+    """``{"a,b": UFL shear angle in degrees}`` for every pair of families."""
+    return {f"{a},{b}": model.kin.shear_angle(i, j) * 180 / math.pi for a, b, i, j in pairs(model)}
+
+
 def principal_membrane_stresses(model):
     """Smaller and larger eigenvalue of ``tau^a_b = tau^ac a_cb`` (UFL)."""
     p, kin = model.problem, model.kin
@@ -75,7 +80,7 @@ def fields(model) -> tuple[dict, dict]:
     membrane stress ``membrane_stress_min`` (< 0: compressed)."""
     kin = model.kin
     vectors = {f"fibre_direction[{name}]": kin.fibres[k].l for name, k in model.family_index.items()}
-    scalars = {f"shear_angle_deg[{a},{b}]": kin.shear_angle(i, j) * 180 / math.pi for a, b, i, j in pairs(model)}
+    scalars = {f"shear_angle_deg[{label}]": g for label, g in shear_angles_deg(model).items()}
     if scalars:
         scalars["membrane_stress_min"] = principal_membrane_stresses(model)[0]
     return vectors, scalars
@@ -88,6 +93,7 @@ class Drape:
     outline: list          # per closed loop of the outline, a dict of arrays (s, X, x, draw_in, edge)
     map_xi: np.ndarray     # (cells, 6, 2) the cells' P2 nodes in the flat blank (parameter plane)
     map_shear: dict        # pair label -> (cells, 6) shear angle [deg] at those nodes
+    samples: dict          # the lattice inside every cell: xi, X, x, smaller, larger, area, gamma[label] [deg]
 
     def write(self, directory, comm) -> None:
         """``outline.csv`` and ``draping.png`` into ``directory`` (rank 0)."""
@@ -100,7 +106,7 @@ class Drape:
 def measure(model) -> Drape:
     """The drape of ``model``'s current state (collective; a scene with two or more families)."""
     kin, comm = model.kin, model.mesh.comm
-    gamma = {f"{a},{b}": kin.shear_angle(i, j) * 180 / math.pi for a, b, i, j in pairs(model)}
+    gamma = shear_angles_deg(model)
     smaller, larger = principal_membrane_stresses(model)
     xi, v = postprocess.evaluate(model.mesh, {
         "X": kin.reference.x, "x": kin.current.x, "N": kin.reference.n, "smaller": smaller, "larger": larger,
@@ -112,7 +118,7 @@ def measure(model) -> Drape:
     per_cell = {k: a.reshape((-1, len(POINTS)) + a.shape[1:]) for k, a in {"xi": xi, **v}.items()}
     outline = _outline(model, per_cell)
     lattice = {k: postprocess.gather(comm, a[:, len(NODES):].reshape((-1,) + a.shape[2:]))
-               for k, a in per_cell.items()}
+               for k, a in per_cell.items() if k not in ("N", "dX")}       # those serve the outline only
     summary = {"families": list(model.family_index), "shear_deg": {}, "largest_shear": None}
     for label in gamma:
         g = lattice[f"gamma[{label}]"]
@@ -125,7 +131,7 @@ def measure(model) -> Drape:
     summary["wrinkling"] = _wrinkling(lattice)
     nodes = {k: postprocess.gather(comm, a[:, :CENTROID]) for k, a in per_cell.items()
              if k == "xi" or k.startswith("gamma")}
-    return Drape(summary, outline, nodes["xi"], {k: nodes[f"gamma[{k}]"] for k in gamma})
+    return Drape(summary, outline, nodes["xi"], {k: nodes[f"gamma[{k}]"] for k in gamma}, lattice)
 
 
 def headline(summary) -> str:
