@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 
+import ffcx.codegeneration.jit
 import pytest
 import ufl
 from mpi4py import MPI
@@ -156,15 +157,15 @@ def test_a_claim_whose_process_died_is_compiled_afresh_without_waiting(tmp_path)
     form = compat.expand(ufl.sin(literal * x[0]) * ufl.exp(x[1]) ** 3 * ufl.dx(domain=mesh))
     params = {"cache_dir": str(cache), "timeout": 20}
     pid = os.fork()
-    if pid == 0:                        # the claimer, killed while it compiles
+    if pid == 0:                        # the claimer: it claims, then compiles until killed
         try:
+            ffcx.codegeneration.jit._compile_objects = lambda *args, **kwargs: time.sleep(3600)
             compat.compile_into_cache(form, params)
         finally:
             os._exit(0)
     deadline = time.monotonic() + 120
     while not list(cache.glob("libffcx_forms_*.c")) and time.monotonic() < deadline:
         time.sleep(0.01)
-    time.sleep(0.2)
     os.kill(pid, signal.SIGKILL)
     os.waitpid(pid, 0)
     assert [p for p in cache.glob("libffcx_forms_*.c") if not p.with_suffix(".c.cached").exists()], \
