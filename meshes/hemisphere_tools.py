@@ -6,13 +6,16 @@ edge is rounded by the fillet ``r_f`` (so the flat top starts at ``R_d + r_f``).
 ``"holder"``: a plate ``0 <= z <= thickness`` with a hole of radius ``R_d + r_f``.
 Triangles of about ``h`` on the curved faces and where the sheet can touch the
 flat ones (within ``reach`` of the axis), ``h_far`` elsewhere; normals point out.
+With ``margin``, each part is cut to ``x, y >= -margin`` after rounding (a quarter
+model's tools, with room for the distance field's 3 spacings: a grid a quarter the size).
 """
-from fenics_fibershell.discretisation.geometry import MeshError, check_cells, option_number
+from fenics_fibershell.discretisation.geometry import MeshError, check_cells, mesh_surfaces_by_field, option_number
 
 PARTS = ("punch", "die", "holder")
 
 
-def check(part="punch", R_p=1.0, R_d=1.1, r_f=0.3, extent=3.0, thickness=1.0, reach=3.0, h=0.1, h_far=None):
+def check(part="punch", R_p=1.0, R_d=1.1, r_f=0.3, extent=3.0, thickness=1.0, reach=3.0, h=0.1, h_far=None,
+          margin=None):
     """The options checked before gmsh sees them (MeshError naming the option)."""
     if part not in PARTS:
         raise MeshError(f"must be one of {', '.join(PARTS)}, got {part!r}", option="part")
@@ -22,12 +25,13 @@ def check(part="punch", R_p=1.0, R_d=1.1, r_f=0.3, extent=3.0, thickness=1.0, re
     reach = option_number("reach", reach, above=0)
     h = option_number("h", h, above=0)
     h_far = h if h_far is None else option_number("h_far", h_far, above=0)
+    margin = None if margin is None else option_number("margin", margin, above=0)
     check_cells("h", h, 40 * (R_p ** 2 + min(reach, extent) ** 2) / h ** 2)
     return {"part": part, "R_p": R_p, "R_d": R_d, "r_f": r_f, "extent": extent, "thickness": thickness,
-            "reach": reach, "h": h, "h_far": h_far}
+            "reach": reach, "h": h, "h_far": h_far, "margin": margin}
 
 
-def build(gmsh, part, R_p, R_d, r_f, extent, thickness, reach, h, h_far):
+def build(gmsh, part, R_p, R_d, r_f, extent, thickness, reach, h, h_far, margin):
     """Mesh the surface of ``part`` with the options :func:`check` returned."""
     occ = gmsh.model.occ
     if part == "punch":
@@ -46,17 +50,14 @@ def build(gmsh, part, R_p, R_d, r_f, extent, thickness, reach, h, h_far):
         hole = occ.addCylinder(0, 0, -thickness, 0, 0, 3 * thickness, R_d + r_f)
         occ.cut([(3, plate)], [(3, hole)])
     occ.synchronize()
+    if margin is not None:
+        size = 4 * (extent + thickness + R_p)
+        [(_, solid)] = gmsh.model.getEntities(3)
+        occ.intersect([(3, solid)], [(3, occ.addBox(-margin, -margin, -size, size, size, 2 * size))])
+        occ.synchronize()
     # fine within `reach` of the axis on the faces the sheet touches, coarse elsewhere
-    field = gmsh.model.mesh.field
-    near = field.add("Cylinder")
-    for key, value in (("Radius", reach), ("VIn", h), ("VOut", h_far), ("ZCenter", 0.0),
-                       ("ZAxis", 10 * (extent + thickness + R_p))):
-        field.setNumber(near, key, value)
-    field.setAsBackgroundMesh(near)
-    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
-    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
-    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
-    gmsh.model.mesh.generate(2)
+    mesh_surfaces_by_field(gmsh, "Cylinder", {"Radius": reach, "VIn": h, "VOut": h_far, "ZCenter": 0.0,
+                                              "ZAxis": 10 * (extent + thickness + R_p)})
 
 
 def _is_circle_at(gmsh, curve, radius, z) -> bool:

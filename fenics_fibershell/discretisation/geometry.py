@@ -93,6 +93,20 @@ def check_cells(name: str, value, cells: float):
                         "a mistake, or a mesh too large to solve on", option=name)
 
 
+def mesh_surfaces_by_field(gmsh, kind: str, settings: dict) -> None:
+    """Mesh the current gmsh model's surfaces with triangle sizes from one size field
+    of ``kind`` (``"Box"``, ``"Cylinder"``: its ``settings``, e.g. ``VIn``/``VOut``)
+    alone, not from the points, the curvature or the boundaries (a tool's surface)."""
+    field = gmsh.model.mesh.field
+    tag = field.add(kind)
+    for key, value in settings.items():
+        field.setNumber(tag, key, value)
+    field.setAsBackgroundMesh(tag)
+    for source in ("MeshSizeFromPoints", "MeshSizeFromCurvature", "MeshSizeExtendFromBoundary"):
+        gmsh.option.setNumber(f"Mesh.{source}", 0)
+    gmsh.model.mesh.generate(2)
+
+
 def _load_script(name: str):
     path = MESH_SCRIPTS / f"{name}.py"
     if not path.is_file():

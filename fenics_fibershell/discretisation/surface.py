@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 FORMATS = (".stl", ".obj", ".msh")
+CHUNK = 10000            # grid points whose distances are computed together: bounds the memory of their pairs
 DEGENERATE = 1e-10       # a triangle whose area is below this times the median edge squared
 BAND_SPACINGS = 4        # `band = "auto"`: exact distances within this many grid spacings of the surface
 # B-spline coefficients from samples, per axis: (-f_(i-1) + 8 f_i - f_(i+1)) / 6 reproduces cubic
@@ -192,18 +193,20 @@ class Surface:
         tree = cKDTree(centroids)
         # a point within `reach` of the surface is within reach + radius of the centroid of its closest triangle
         nearest, closest = tree.query(points, distance_upper_bound=reach + radius)
-        near = np.flatnonzero(np.isfinite(nearest))
         result = np.full(len(points), np.nan)
-        if near.size == 0:
-            return result
-        bound = self._closest(points, near, closest[near])[0] + radius
-        pairs = cKDTree(points[near]).sparse_distance_matrix(tree, reach + radius, output_type="ndarray")
-        keep = pairs["v"] <= bound[pairs["i"]]
-        which = near[pairs["i"][keep]]
-        distance, q, triangle, feature = self._closest(points, which, pairs["j"][keep])
-        best = self._best(which, distance)
-        side = np.einsum("ij,ij->i", points[near] - q[best], self._pseudo_normals(triangle[best], feature[best]))
-        result[near] = np.where(side < 0.0, -distance[best], distance[best])
+        # in chunks: a point has hundreds of candidate triangles within reach + radius
+        # (the hemisphere's punch at h = 0.025: 3.8 GB at once, 0.49 GB in chunks)
+        for near in np.array_split(np.flatnonzero(np.isfinite(nearest)), max(1, np.isfinite(nearest).sum() // CHUNK)):
+            if near.size == 0:
+                continue
+            bound = self._closest(points, near, closest[near])[0] + radius
+            pairs = cKDTree(points[near]).sparse_distance_matrix(tree, reach + radius, output_type="ndarray")
+            keep = pairs["v"] <= bound[pairs["i"]]
+            which = near[pairs["i"][keep]]
+            distance, q, triangle, feature = self._closest(points, which, pairs["j"][keep])
+            best = self._best(which, distance)
+            side = np.einsum("ij,ij->i", points[near] - q[best], self._pseudo_normals(triangle[best], feature[best]))
+            result[near] = np.where(side < 0.0, -distance[best], distance[best])
         return np.where(np.abs(result) <= reach, result, np.nan)
 
     def _closest(self, points, which, triangle):
