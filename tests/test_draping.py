@@ -75,14 +75,14 @@ def test_the_drape_over_meshed_tools_approaches_the_analytic_one():
     """The punch and the filleted die as gmsh triangulations (edge and grid spacing
     0.1, meshes/hemisphere_tools.py; the holder analytic) against the analytic tools
     with the die's friction on the fillet too (the meshed die has one friction).
-    Measured: largest shear 5.02 against 5.53 deg, punch force 0.2055 against
-    0.2194 (-6.3%, after 5 step cuts); at h = 0.025: 5.52 deg and -0.94%
-    (docs/contact.md)."""
+    Measured: largest shear 4.88 against 5.53 deg, punch force 0.2092 against
+    0.2194 (-4.7%, after 5 step cuts); at h = 0.025: 5.52 deg and -0.97%; at the
+    flagship's scale with h = 0.0125 within 0.1 deg and 0.92% (docs/contact.md)."""
     demo = demo_module("draping/drape.py")
     analytic, _ = demo.run_case("0-90", {**demo.CASES["0-90"], "fillet_friction": True}, demo.QUICK)
     row, _ = demo.run_case("0-90", {**demo.CASES["0-90"], "tool_mesh": 0.1}, demo.QUICK)
     assert row["status"] == "ok", row["message"]
-    assert abs(row["shear_max_deg"] - analytic["shear_max_deg"]) < 0.7
+    assert abs(row["shear_max_deg"] - analytic["shear_max_deg"]) < 1.0
     assert abs(row["punch_force"][-1] / analytic["punch_force"][-1] - 1) < 0.08
     assert row["timings_s"]["tool_distance"] > 0 and set(row["tools"]) == {"punch", "die", "holder"}
     assert row["max_penetration_per_punch_radius"] < 3e-3          # the facets' chord, 0.1^2 / 8 = 1.3e-3

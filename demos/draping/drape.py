@@ -40,7 +40,7 @@ import numpy as np
 from mpi4py import MPI
 
 from fenics_fibershell.studies import fishnet
-from fenics_fibershell.run import draping, postprocess
+from fenics_fibershell.run import draping, plots, postprocess
 from fenics_fibershell.run.scene import from_dict, read
 from fenics_fibershell.run.simulation import Simulation
 
@@ -75,12 +75,13 @@ DIRECTIONS = {"punch": [0.0, 0.0, -1.0], "die": [0.0, 0.0, 1.0]}
 
 def meshed_tools(raw, h):
     """The scene's punch and die (its fillet included) as gmsh triangulations of the
-    analytic shapes with edges of ``h`` (meshes/hemisphere_tools.py), sampled at spacing
-    ``h``; the holder stays analytic: a meshed plate's sharp hole edge is rounded by the
+    analytic shapes with edges of ``h`` (meshes/hemisphere_tools.py), cut to the quarter,
+    sampled at spacing ``h``; the holder stays analytic: a meshed plate's sharp hole edge is rounded by the
     sampling over 3 spacings, which moves its face near the edge by about the
     penalty's penetration (docs/contact.md)."""
     p = raw["parameters"]
-    shape = {"R_p": p["R_p"], "R_d": p["R_d"], "r_f": p["r_f"], "extent": p["L"] + 0.6, "thickness": 1.0, "h": h}
+    shape = {"R_p": p["R_p"], "R_d": p["R_d"], "r_f": p["r_f"], "extent": p["L"] + 0.6, "thickness": 1.0, "h": h,
+             "margin": 0.5}                       # the quarter's tools: 5 spacings or more beyond x, y = 0
     meshed = [{**{k: v for k, v in t.items() if k not in ANALYTIC_KEYS}, "shape": "mesh",
                "axis": DIRECTIONS[t["name"]], "file": "gmsh:hemisphere_tools",
                "options": {"part": t["name"], **shape}, "spacing": h}
@@ -263,19 +264,17 @@ def number(value, spec) -> str:
 
 def summary_table(rows) -> str:
     """The cases as a markdown table (docs/draping.md)."""
-    lines = ["| case | steps (cuts) | Newton its per step | wall [s] | largest shear [deg] | FE - net on the punch: "
-             "mean / largest [deg] | draw-in edge / corner | punch force | flange amplitude | penetration / R_p "
-             "| contact / Newton iteration |", "|" + "---|" * 11]
-    for r in rows:
-        its, f, c = r["newton_iterations"], r["fishnet"], r.get("cost", {})
-        lines.append(
-            f"| {r['case']} | {r['steps']} ({r['step_cuts']}) | {min(its, default=0)}–{max(its, default=0)} | "
-            f"{r['wall_s']:.0f} | "
-            f"{r['shear_max_deg']:.1f} | {f['mean_difference_deg']:+.2f} / {f['max_abs_difference_deg']:.2f} | "
-            f"{r['draw_in_edge']:.3f} / {r['draw_in_corner']:.3f} | {r['punch_force'][-1]:.3f} | "
-            f"{r['flange_amplitude']:.1e} | {r['max_penetration_per_punch_radius']:.1e} | "
-            f"{c.get('contact_share', float('nan')):.0%} |")
-    return "\n".join(lines) + "\n"
+    header = ["case", "steps (cuts)", "Newton its per step", "wall [s]", "largest shear [deg]",
+              "FE - net on the punch: mean / largest [deg]", "draw-in edge / corner", "punch force",
+              "flange amplitude", "penetration / R_p", "contact / Newton iteration"]
+    return postprocess.markdown_table(header, [
+        [r["case"], f"{r['steps']} ({r['step_cuts']})",
+         f"{min(r['newton_iterations'], default=0)}–{max(r['newton_iterations'], default=0)}", f"{r['wall_s']:.0f}",
+         f"{r['shear_max_deg']:.1f}",
+         f"{r['fishnet']['mean_difference_deg']:+.2f} / {r['fishnet']['max_abs_difference_deg']:.2f}",
+         f"{r['draw_in_edge']:.3f} / {r['draw_in_corner']:.3f}", f"{r['punch_force'][-1]:.3f}",
+         f"{r['flange_amplitude']:.1e}", f"{r['max_penetration_per_punch_radius']:.1e}",
+         f"{r.get('cost', {}).get('contact_share', float('nan')):.0%}"] for r in rows])
 
 
 # ## Plots
@@ -283,38 +282,18 @@ def plot(rows, fields, out):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib import cm, colors, tri
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from matplotlib import cm, colors
 
     names = [r["case"] for r in rows]
     top = max(max(r["shear_max_deg"] for r in rows), 1.0)
     norm = colors.Normalize(0.0, top)
 
-    def full_sheet(xi, x, values):
-        """The quarter mirrored into the whole sheet (the scene's two symmetry planes)."""
-        parts = [(xi * s[:2], x * s, values) for s in (np.array([1, 1, 1]), np.array([-1, 1, 1]),
-                                                        np.array([1, -1, 1]), np.array([-1, -1, 1]))]
-        return tuple(np.concatenate(p) for p in zip(*parts))
-
     # the draped sheet in 3-D, coloured by shear angle, beside the net on the punch
     first = names[0]
     f = fields[first]
-    xi, x, g = full_sheet(f["xi"], f["x"], f["gamma"])
-    x = x * np.array([1.0, 1.0, -1.0])          # shown as the formed part: the dome up
-    mesh = tri.Triangulation(xi[:, 0], xi[:, 1])
     fig = plt.figure(figsize=(12, 5.5))
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
-    faces = x[mesh.triangles]
-    collection = Poly3DCollection(faces, facecolors=cm.viridis(norm(g[mesh.triangles].mean(axis=1))),
-                                  edgecolor="none", linewidth=0.0, antialiased=False)
-    ax.add_collection3d(collection)
-    ax.set_xlim(x[:, 0].min(), x[:, 0].max())
-    ax.set_ylim(x[:, 1].min(), x[:, 1].max())
-    ax.set_zlim(x[:, 2].min(), x[:, 2].max())
-    ax.view_init(elev=30, azim=-60)
-    ax.set_box_aspect(tuple(np.ptp(x, axis=0)))           # true proportions
-    ax.set_title(f"FE drape, {first}: shear angle")
-    ax.set_axis_off()
+    plots.plot_formed_part(fig.add_subplot(1, 2, 1, projection="3d"), f["xi"], f["x"], f["gamma"], norm,
+                           f"FE drape, {first}: shear angle")
     ax = fig.add_subplot(1, 2, 2)
     on = f["on_punch"] & np.isfinite(f["gamma_net"])
     ax.plot(f["gamma_net"][on], f["gamma"][on], ".", ms=3, label="samples on the punch")

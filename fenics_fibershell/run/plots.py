@@ -55,3 +55,28 @@ def plot_energies(result, path):
     plt.close(fig)
 
 
+
+def plot_formed_part(ax, xi, x, values, norm, title):
+    """The formed sheet in 3-D on the axes ``ax`` (``projection="3d"``), each facet
+    coloured by the mean of ``values`` at its corners under ``norm`` (viridis).
+
+    ``xi`` (n, 2) are sample points of the flat quarter ``x, y >= 0``, ``x`` (n, 3) their
+    current positions: the quarter is mirrored about the symmetry planes ``x = 0``
+    and ``y = 0`` into the whole sheet, triangulated in the flat blank, and shown
+    as the formed part, ``z`` upwards (the punch comes down along ``-z``)."""
+    import numpy as np
+    from matplotlib import cm, tri
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    mirrors = [np.array(s, float) for s in ((1, 1, 1), (-1, 1, 1), (1, -1, 1), (-1, -1, 1))]
+    xi = np.concatenate([xi * s[:2] for s in mirrors])
+    x = np.concatenate([x * s for s in mirrors]) * np.array([1.0, 1.0, -1.0])
+    values = np.concatenate([values] * len(mirrors))
+    facets = tri.Triangulation(xi[:, 0], xi[:, 1]).triangles
+    ax.add_collection3d(Poly3DCollection(x[facets], facecolors=cm.viridis(norm(values[facets].mean(axis=1))),
+                                         edgecolor="none", linewidth=0.0, antialiased=False))
+    for axis, (lo, hi) in zip("xyz", zip(x.min(axis=0), x.max(axis=0))):
+        getattr(ax, f"set_{axis}lim")(lo, hi)
+    ax.view_init(elev=30, azim=-60)
+    ax.set_box_aspect(tuple(np.ptp(x, axis=0)))           # true proportions
+    ax.set_title(title)
+    ax.set_axis_off()

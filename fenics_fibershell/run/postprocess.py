@@ -95,6 +95,12 @@ def _as_created(path, directory: bool) -> None:
     os.chmod(path, (0o777 if directory else 0o666) & ~_umask())
 
 
+def markdown_table(header, rows) -> str:
+    """A markdown table of the column titles ``header`` and the ``rows`` (lists of cell strings)."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    return "\n".join(lines + ["| " + " | ".join(row) + " |" for row in rows]) + "\n"
+
+
 def write_atomic(path, data: bytes | str, comm=None) -> None:
     """Write ``path`` whole or not at all (temporary file, then rename), on rank 0."""
     if comm is not None and comm.rank != 0:
