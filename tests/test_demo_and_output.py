@@ -30,6 +30,9 @@ DEMOS = {
                          ["drape_3d.png", "profiles.png", "punch_force.png", "fishnet.png", "summary.md", "0-90/draping.png",
                           "0-90/outline.csv",
                           "0-90/fields/contact.pvd", "0-90/fields/motion.pvd"]),
+    "draping/double_dome.py": (["--quick"], "double_dome.json",
+                               ["double_dome_3d.png", "punch_force.png", "convergence.png", "convergence.md",
+                                "0-90_6/draping.png", "0-90_6/outline.csv", "0-90_6/fields/contact.pvd"]),
     "dynamics/energy_drift.py": (["--periods", "0.25", "--steps", "40"], "energy_drift.json", ["energy_drift.png"]),
 }
 # what may differ between a serial and a parallel run
@@ -92,6 +95,15 @@ def test_demo_under_mpi_gives_the_serial_numbers(tmp_path, demo):
     if demo == "dynamics/energy_drift.py":
         drift = {r["scheme"]: r["largest_drift"] for r in parallel["runs"]}
         assert drift["energy_conserving"] < 1e-6 < 1e-4 < drift["generalized_alpha"], drift
+    if demo == "draping/double_dome.py":          # the coarse variant of the meshed-tool benchmark
+        (run,) = parallel["runs"]
+        assert run["status"] == "ok" and run["warnings"] == [], run["message"]
+        # quasi-static: the die carries the punch and the holder (inertia and damping: measured 2.0e-3)
+        assert run["force_imbalance"] < 1e-2
+        assert max(t["max_penetration_per_cell_size"] for t in run["tools"].values()) < 0.01
+        # the largest shear lies on a dome, where the sheet wraps it, not in the clamped flange
+        x, y, _ = run["largest_shear"]["current"]
+        assert math.hypot(x - 0.75, y) < 1.1 + 0.3, run["largest_shear"]
     if demo == "inplane_bending_strip.py":
         tip = json.loads((tmp_path / "mpi" / "strip.json").read_text())["sweep"][0]
         assert abs(tip["tip_uy"] / tip["beam"] - 1) < 0.01

@@ -162,6 +162,15 @@ BAD_SURFACES = [
     ("inward normals inside", 'file = "mould.stl"\nside = "inside"', (TETRAHEDRON, [t[::-1] for t in OUTWARD]),
      "tools[0].file", "point into the body"),
     ("bad script option", 'file = "gmsh:box"\noptions = { h = -1.0 }', None, "tools[0].options.h", "must be > 0"),
+    ("double dome: domes apart", 'file = "gmsh:double_dome_tools"\noptions = { c = 1.2 }', None,
+     "tools[0].options.c", "must be < R_p = 1.0 (the domes must overlap)"),
+    ("double dome: waist too tight for the holder's rim",
+     'file = "gmsh:double_dome_tools"\noptions = { part = "holder", r_w = 0.4 }', None, "tools[0].options.r_w",
+     "must be > 0.5"),
+    ("double dome: plate inside the opening", 'file = "gmsh:double_dome_tools"\noptions = { extent = 2.0 }', None,
+     "tools[0].options.extent", "must be > 2.35"),
+    ("double dome: unknown part", 'file = "gmsh:double_dome_tools"\noptions = { part = "lid" }', None,
+     "tools[0].options.part", "must be one of punch, die, holder"),
     ("unknown script", 'file = "gmsh:no_such_tool"', None, "tools[0].file", "no gmsh script"),
     ("bad spacing", 'file = "gmsh:box"\nspacing = "fine"', None, "tools[0].spacing", "must be a length"),
 ]
@@ -236,3 +245,27 @@ def test_obj_and_msh_files_are_read(tmp_path, suffix):
     surface = Surface.read(path)
     surface.check(closed=True)
     assert len(surface.triangles) == 4 and surface.volume == pytest.approx(1 / 6)
+
+
+@pytest.mark.parametrize("part, points, expected", [
+    # the dome's tip; the saddle's lowest point: the fillet's rolling ball touches both
+    # spheres, its centre at R_p + r_s from theirs, so the saddle lies at sqrt((R_p + r_s)^2 - c^2) - r_s
+    ("punch", [[0.75, 0.0, -1.0], [0.0, 0.0, -(math.sqrt(1.4 ** 2 - 0.75 ** 2) - 0.4)]], [0.0, 0.0]),
+    # the opening's waist in plan, r_w about a centre at R_d + r_w from the discs' centres;
+    # the flat top where the fillet r_f ends, R_d + r_f from a disc's centre; 0.1 above
+    # the fillet along its 45-degree normal from its centre (R_d + r_f, -r_f)
+    ("die", [[0.0, math.sqrt(1.9 ** 2 - 0.75 ** 2) - 0.8, -0.45], [0.75, 1.4, 0.0],
+             [0.75, 1.4 - 0.4 / math.sqrt(2), -0.3 + 0.4 / math.sqrt(2)]], [0.0, 0.0, 0.1]),
+    # the holder's opening is the die's grown by r_f: its waist radius is r_w - r_f
+    ("holder", [[0.0, math.sqrt(1.9 ** 2 - 0.75 ** 2) - 0.5, 0.45], [0.75, 1.7, -0.1]], [0.0, 0.1]),
+])
+def test_double_dome_tools_have_their_designed_shapes(part, points, expected):
+    """meshes/double_dome_tools.py (its defaults: R_p 1, c 0.75, r_s 0.4, R_d 1.1, r_w 0.8,
+    r_f 0.3, r_h 0.2) builds closed, outward surfaces whose distances at points placed by
+    the construction are the designed ones, to the facets' chord (h^2 / (8 r) = 2e-3 for
+    r_f at h = 0.05; measured below 1.1e-3)."""
+    surface = Surface.from_gmsh_script("double_dome_tools", {"part": part, "h": 0.05})
+    surface.check(closed=True)
+    assert surface.is_closed and surface.volume > 0
+    distance = surface.signed_distance(np.array(points), 1.0)
+    assert np.allclose(distance, expected, atol=2e-3), distance

@@ -483,7 +483,7 @@ def test_each_gmsh_script_checks_its_options_when_called_directly():
             geometry.from_gmsh_script(name, comm, **options)
         assert err.value.option == option, (name, options, str(err.value))
     assert sorted(p.stem for p in geometry.MESH_SCRIPTS.glob("*.py")) == \
-        ["annulus", "box", "graded_strip", "hemisphere_tools"], \
+        ["annulus", "box", "double_dome_tools", "graded_strip", "hemisphere_tools"], \
         "a new gmsh script: add its bad options to GMSH_BAD, or for a tool's surface to tests/test_mesh_tools.py"
 
 
