@@ -37,27 +37,28 @@ comm = MPI.COMM_WORLD
 HERE = Path(__file__).resolve().parent
 SCENE = HERE / "double_dome.toml"
 LAYUPS = {"0-90": 0.0, "pm45": 45.0}          # the warp's angle from the domes' axis x
-MESHES = (6, 12, 24)                          # cells per side of the quarter blank
-TOOL_H = 0.025                                # triangle edge = distance-grid spacing of the tools
-# the quick run's tools at 0.05 err by 3.1e-4 where the fillets end (docs/draping.md), so its
-# penalty is 3e3: the holder presses the sheet in by 6.7e-4, more than that
-QUICK = {"cells": 6, "tool_h": 0.05, "penalty": 3e3, "overrides": {"parameters.travel": 0.3, "dynamics.dt": 0.05}}
+MESHES = (6, 12, 18)                          # cells per side of the quarter blank
+# the part: the whole travel, and tools fine enough for it (docs/draping.md: at 0.025 they
+# err by 7.4e-5 where the fillets end, less than the 2e-4 the holder presses the sheet in
+# at a penalty of 1e4); the scene as written is the coarse variant (--quick)
+TOOL_H, PENALTY = 0.025, 1e4
+FORMING = {"parameters.travel": 0.9, "dynamics.dt": 0.0125}
 
 
-def scene_for(warp, cells, tool_h, penalty=None, overrides=None):
+def scene_for(warp, cells, tool_h, penalty, overrides=None):
     """The demo scene with the warp at ``warp`` degrees, ``cells`` x ``cells`` cells,
-    the tools triangulated and sampled at ``tool_h`` (with ``penalty``, else the
-    scene's), other keys ``overrides``."""
+    the tools triangulated and sampled at ``tool_h`` with contact ``penalty``, other
+    keys ``overrides``."""
     raw = read(SCENE)
     for tool in raw["tools"]:
         tool["options"] = {**tool["options"], "h": tool_h}
         tool["spacing"] = tool_h
-        tool["penalty"] = penalty or tool["penalty"]
+        tool["penalty"] = penalty
     return from_dict(raw, SCENE, {"parameters.warp": warp, "geometry.cells": [cells, cells], **(overrides or {})})
 
 
 # ## One forming run
-def run_case(name, warp, cells, tool_h, penalty=None, overrides=None, out=None, log=lambda m: None):
+def run_case(name, warp, cells, tool_h, penalty, overrides=None, out=None, log=lambda m: None):
     """Run one layup on one mesh; its figures (dict) and its samples for the 3-D plot."""
     scene = scene_for(warp, cells, tool_h, penalty, overrides)
     p = scene["parameters"]
@@ -99,16 +100,19 @@ def main():
     parser.add_argument("--meshes", type=int, nargs="+", default=list(MESHES), metavar="N",
                         help="cells per side of the quarter blank")
     parser.add_argument("--tool-h", type=float, default=TOOL_H, help="the tools' triangle edge and grid spacing")
+    parser.add_argument("--penalty", type=float, default=PENALTY,
+                        help="the tools' contact penalty (coarser tools need a softer one: docs/draping.md)")
     parser.add_argument("--quick", action="store_true",
-                        help="one 0/90 run: 6 x 6 cells, tools at 0.05 (penalty 3e3), travel 0.3, dt 0.05")
+                        help="the scene as written: 0/90, 6 x 6 cells, tools at 0.05 (penalty 3e3), travel 0.3")
     args = parser.parse_args()
     log = (lambda m: print(m, flush=True)) if comm.rank == 0 else (lambda m: None)
-    if args.quick:
-        runs = [("0-90", QUICK["cells"], QUICK["tool_h"])]
-        penalty, overrides = QUICK["penalty"], QUICK["overrides"]
+    if args.quick:                # the scene as written
+        raw = read(SCENE)
+        runs = [("0-90", raw["geometry"]["cells"][0], raw["tools"][0]["spacing"])]
+        penalty, overrides = raw["tools"][0]["penalty"], {}
     else:
         runs = [(layup, n, args.tool_h) for layup in args.layups for n in args.meshes]
-        penalty, overrides = None, {}
+        penalty, overrides = args.penalty, FORMING
     rows, samples = [], {}
     with postprocess.atomic_directory(args.out, comm) as out:
         for layup, cells, tool_h in runs:
