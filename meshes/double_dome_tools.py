@@ -18,7 +18,8 @@ stays below its domes' equator), after rounding, so that the cut's sharp edges
 are away from the sheet and the distance grid covers little else.  Triangles of about ``h`` within ``reach`` of the
 origin in x and y, ``h_far`` elsewhere; normals point out.
 """
-from fenics_fibershell.discretisation.geometry import MeshError, check_cells, mesh_surfaces_by_field, option_number
+from fenics_fibershell.discretisation.geometry import (MeshError, check_cells, curve_points, cut_to_quarter,
+                                                      mesh_surfaces_by_field, option_number, volume_curves)
 
 PARTS = ("punch", "die", "holder")
 
@@ -54,19 +55,16 @@ def build(gmsh, part, R_p, c, r_s, R_d, r_w, r_f, r_h, extent, thickness, margin
     if part == "punch":
         [(_, punch)], _ = occ.fuse([(3, occ.addSphere(c, 0, 0, R_p))], [(3, occ.addSphere(-c, 0, 0, R_p))])
         occ.synchronize()
-        saddle = [e for e in _edges(gmsh, punch) if _on_plane_x0(gmsh, e)]
+        saddle = [e for e in volume_curves(gmsh, punch) if _on_plane_x0(gmsh, e)]
         [(_, solid)] = occ.fillet([punch], saddle, [r_s])
     else:
         grow = 0.0 if part == "die" else r_f
         z0, rim_z, rim_r = (-thickness, 0.0, r_f) if part == "die" else (0.0, 0.0, r_h)
         plate = occ.addBox(-extent, -extent, z0, 2 * extent, 2 * extent, thickness)
         solid = _cut_opening(gmsh, plate, c, R_d + grow, r_w - grow, z0 - thickness, 3 * thickness)
-        rim = [e for e in _edges(gmsh, solid) if _at_height(gmsh, e, rim_z) and _inside(gmsh, e, 0.99 * extent)]
+        rim = [e for e in volume_curves(gmsh, solid) if _at_height(gmsh, e, rim_z) and _inside(gmsh, e, 0.99 * extent)]
         [(_, solid)] = occ.fillet([solid], rim, [rim_r])
-    top = margin if part == "punch" else size
-    quarter = occ.addBox(-margin, -margin, -size, size, size, size + top)
-    occ.intersect([(3, solid)], [(3, quarter)])
-    occ.synchronize()
+    cut_to_quarter(gmsh, solid, margin, size, top=margin if part == "punch" else None)
     mesh_surfaces_by_field(gmsh, "Box", {"VIn": h, "VOut": h_far, "XMin": -2 * margin, "XMax": reach,
                                          "YMin": -2 * margin, "YMax": reach, "ZMin": -size, "ZMax": size})
 
@@ -78,33 +76,22 @@ def _cut_opening(gmsh, plate, c, radius, waist, z, height):
     [(_, bore)], _ = occ.fuse([(3, occ.addCylinder(c, 0, z, 0, 0, height, radius))],
                               [(3, occ.addCylinder(-c, 0, z, 0, 0, height, radius))])
     occ.synchronize()
-    waists = [e for e in _edges(gmsh, bore) if _on_plane_x0(gmsh, e)]
+    waists = [e for e in volume_curves(gmsh, bore) if _on_plane_x0(gmsh, e)]
     [(_, bore)] = occ.fillet([bore], waists, [waist])
     [(_, solid)], _ = occ.cut([(3, plate)], [(3, bore)])
     occ.synchronize()
     return solid
 
 
-def _edges(gmsh, volume):
-    """The curves bounding ``volume``."""
-    faces = gmsh.model.getBoundary([(3, volume)], oriented=False)
-    return sorted({tag for _, tag in gmsh.model.getBoundary(faces, combined=False, oriented=False)})
-
-
-def _points(gmsh, curve, fractions=(0.0, 0.3, 0.7, 1.0)):
-    lo, hi = gmsh.model.getParametrizationBounds(1, curve)
-    return [gmsh.model.getValue(1, curve, [lo[0] + f * (hi[0] - lo[0])]) for f in fractions]
-
-
 def _on_plane_x0(gmsh, curve) -> bool:
-    return all(abs(x) < 1e-9 for x, _, _ in _points(gmsh, curve))
+    return all(abs(x) < 1e-9 for x, _, _ in curve_points(gmsh, curve))
 
 
 def _at_height(gmsh, curve, z) -> bool:
-    return all(abs(w - z) < 1e-9 for _, _, w in _points(gmsh, curve))
+    return all(abs(w - z) < 1e-9 for _, _, w in curve_points(gmsh, curve))
 
 
 def _inside(gmsh, curve, half_width) -> bool:
     """Whether ``curve`` lies strictly inside the square ``|x|, |y| < half_width``."""
-    return all(max(abs(x), abs(y)) < half_width for x, y, _ in _points(gmsh, curve))
+    return all(max(abs(x), abs(y)) < half_width for x, y, _ in curve_points(gmsh, curve))
 

@@ -9,7 +9,8 @@ flat ones (within ``reach`` of the axis), ``h_far`` elsewhere; normals point out
 With ``margin``, each part is cut to ``x, y >= -margin`` after rounding (a quarter
 model's tools, with room for the distance field's 3 spacings: a grid a quarter the size).
 """
-from fenics_fibershell.discretisation.geometry import MeshError, check_cells, mesh_surfaces_by_field, option_number
+from fenics_fibershell.discretisation.geometry import (MeshError, check_cells, curve_points, cut_to_quarter,
+                                                      mesh_surfaces_by_field, option_number, volume_curves)
 
 PARTS = ("punch", "die", "holder")
 
@@ -41,20 +42,16 @@ def build(gmsh, part, R_p, R_d, r_f, extent, thickness, reach, h, h_far, margin)
         bore = occ.addCylinder(0, 0, -2 * thickness, 0, 0, 4 * thickness, R_d)
         [(_, die)], _ = occ.cut([(3, plate)], [(3, bore)])
         occ.synchronize()
-        rim = [tag for dim, tag in gmsh.model.getBoundary(gmsh.model.getBoundary([(3, die)], oriented=False),
-                                                           combined=False, oriented=False)
-               if _is_circle_at(gmsh, tag, R_d, 0.0)]
-        occ.fillet([die], sorted(set(rim)), [r_f])
+        rim = [tag for tag in volume_curves(gmsh, die) if _is_circle_at(gmsh, tag, R_d, 0.0)]
+        occ.fillet([die], rim, [r_f])
     else:
         plate = occ.addBox(-extent, -extent, 0, 2 * extent, 2 * extent, thickness)
         hole = occ.addCylinder(0, 0, -thickness, 0, 0, 3 * thickness, R_d + r_f)
         occ.cut([(3, plate)], [(3, hole)])
     occ.synchronize()
     if margin is not None:
-        size = 4 * (extent + thickness + R_p)
         [(_, solid)] = gmsh.model.getEntities(3)
-        occ.intersect([(3, solid)], [(3, occ.addBox(-margin, -margin, -size, size, size, 2 * size))])
-        occ.synchronize()
+        cut_to_quarter(gmsh, solid, margin, 4 * (extent + thickness + R_p))
     # fine within `reach` of the axis on the faces the sheet touches, coarse elsewhere
     mesh_surfaces_by_field(gmsh, "Cylinder", {"Radius": reach, "VIn": h, "VOut": h_far, "ZCenter": 0.0,
                                               "ZAxis": 10 * (extent + thickness + R_p)})
@@ -62,7 +59,5 @@ def build(gmsh, part, R_p, R_d, r_f, extent, thickness, reach, h, h_far, margin)
 
 def _is_circle_at(gmsh, curve, radius, z) -> bool:
     """Whether ``curve`` is the circle of ``radius`` about the z axis at height ``z``."""
-    lo, hi = gmsh.model.getParametrizationBounds(1, curve)
-    points = [gmsh.model.getValue(1, curve, [lo[0] + f * (hi[0] - lo[0])]) for f in (0.0, 0.3, 0.7)]
     return all(abs((x * x + y * y) ** 0.5 - radius) < 1e-9 * radius and abs(w - z) < 1e-9 * radius
-               for x, y, w in points)
+               for x, y, w in curve_points(gmsh, curve, (0.0, 0.3, 0.7)))

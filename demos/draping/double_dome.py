@@ -58,8 +58,9 @@ def scene_for(warp, cells, tool_h, penalty, overrides=None):
 
 
 # ## One forming run
-def run_case(name, warp, cells, tool_h, penalty, overrides=None, out=None, log=lambda m: None):
+def run_case(name, layup, cells, tool_h, penalty, overrides=None, out=None, log=lambda m: None):
     """Run one layup on one mesh; its figures (dict) and its samples for the 3-D plot."""
+    warp = LAYUPS[layup]
     scene = scene_for(warp, cells, tool_h, penalty, overrides)
     p = scene["parameters"]
     sim = Simulation(scene, comm, log=log)
@@ -71,7 +72,7 @@ def run_case(name, warp, cells, tool_h, penalty, overrides=None, out=None, log=l
     tools, series = result["tools"], result["series"]
     vertical = {k: v["force"][2] for k, v in tools.items()}
     row = {
-        "case": name, "warp": warp, "cells": cells, "tool_h": tool_h, "penalty": scene["tools"][0]["penalty"],
+        "case": name, "layup": layup, "warp": warp, "cells": cells, "tool_h": tool_h, "penalty": penalty,
         "status": result["status"],
         "message": result["message"], "warnings": result["warnings"], "dofs": result["dofs"],
         "steps": len(result["steps"]), "newton_iterations": result["newton_iterations"],
@@ -118,8 +119,7 @@ def main():
         for layup, cells, tool_h in runs:
             name = f"{layup}_{cells}"
             log(f"double dome: {name} ({cells} x {cells} cells, tools at {tool_h:g})")
-            row, samples[name] = run_case(name, LAYUPS[layup], cells, tool_h, penalty, overrides, out, log=log)
-            row["layup"] = layup
+            row, samples[name] = run_case(name, layup, cells, tool_h, penalty, overrides, out, log=log)
             rows.append(row)
             s = row["largest_shear"]
             log(f"  {row['status']}: {row['steps']} steps ({row['step_cuts']} cuts), "

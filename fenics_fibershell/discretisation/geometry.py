@@ -93,6 +93,29 @@ def check_cells(name: str, value, cells: float):
                         "a mistake, or a mesh too large to solve on", option=name)
 
 
+def volume_curves(gmsh, volume) -> list:
+    """The tags of the curves bounding the gmsh ``volume`` (synchronised model), sorted."""
+    faces = gmsh.model.getBoundary([(3, volume)], oriented=False)
+    return sorted({tag for _, tag in gmsh.model.getBoundary(faces, combined=False, oriented=False)})
+
+
+def curve_points(gmsh, curve, fractions=(0.0, 0.3, 0.7, 1.0)) -> list:
+    """Points ``(x, y, z)`` of ``curve`` at ``fractions`` of its parameter range (to
+    tell a tool's edges apart by where they lie)."""
+    lo, hi = gmsh.model.getParametrizationBounds(1, curve)
+    return [gmsh.model.getValue(1, curve, [lo[0] + f * (hi[0] - lo[0])]) for f in fractions]
+
+
+def cut_to_quarter(gmsh, volume, margin: float, size: float, top=None) -> None:
+    """Keep of the gmsh ``volume`` the part ``x, y >= -margin`` (and ``z <= top``): a
+    quarter model's tool, ``margin`` beyond its symmetry planes; the volume lies
+    within ``size - margin`` of the origin."""
+    occ = gmsh.model.occ
+    top = size if top is None else top
+    occ.intersect([(3, volume)], [(3, occ.addBox(-margin, -margin, -size, size, size, size + top))])
+    occ.synchronize()
+
+
 def mesh_surfaces_by_field(gmsh, kind: str, settings: dict) -> None:
     """Mesh the current gmsh model's surfaces with triangle sizes from one size field
     of ``kind`` (``"Box"``, ``"Cylinder"``: its ``settings``, e.g. ``VIn``/``VOut``)

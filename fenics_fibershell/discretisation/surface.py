@@ -196,7 +196,8 @@ class Surface:
         result = np.full(len(points), np.nan)
         # in chunks: a point has hundreds of candidate triangles within reach + radius
         # (the hemisphere's punch at h = 0.025: 3.8 GB at once, 0.49 GB in chunks)
-        for near in np.array_split(np.flatnonzero(np.isfinite(nearest)), max(1, np.isfinite(nearest).sum() // CHUNK)):
+        candidates = np.flatnonzero(np.isfinite(nearest))
+        for near in np.array_split(candidates, max(1, len(candidates) // CHUNK)):
             if near.size == 0:
                 continue
             bound = self._closest(points, near, closest[near])[0] + radius
